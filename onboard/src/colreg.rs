@@ -1,0 +1,1 @@
+//! COLREG encounter geometry: closest point of approach and encounter classification.

@@ -1,0 +1,1 @@
+//! Ship domain: the anisotropic elliptical safety region around a vessel.

@@ -1,0 +1,345 @@
+//! The three messages of a SIL or onboard run: [`SensorFrame`] (simulator or sensors ->
+//! autopilot), [`Command`] (autopilot -> vessel) and [`Status`] (autopilot -> monitor).
+//! Fixed-size, `Copy`, no heap: they are filled and read inside the onboard tick.
+//!
+//! The field ranges accepted by `validate` are the physical envelope of a small port USV
+//! with generous margins; anything outside is a sensor or encoding fault, not data.
+
+use crate::frame::wrap_2pi;
+
+/// Radar sectors `S`: 36 sectors of 10 degrees.
+///
+/// At the radar's 200 m range a 10 degree sector is 35 m wide at the edge and 1.7 m wide
+/// at 10 m, so a 2 m hull or a buoy is resolved in the distances that matter for
+/// avoidance; finer sectors add input width (and LSTM cost) without adding decisions,
+/// coarser ones merge a quay corner with the gap beside it.
+pub const RADAR_SECTORS: usize = 36;
+
+/// Angular width of one radar sector, radians.
+pub const RADAR_SECTOR_WIDTH: f32 = core::f32::consts::TAU / RADAR_SECTORS as f32;
+
+/// Radar range limit, metres. A sector reading equal to this means "no return".
+///
+/// 200 m is 50 s of closing at 4 m/s (two USVs at cruise, head-on): enough for an early,
+/// substantial, COLREG-style manoeuvre and about what a small X-band radar or lidar on a
+/// 2 m hull resolves for small targets.
+pub const RADAR_MAX_RANGE_M: f32 = 200.0;
+
+/// Vessel tracks `K`: the 8 nearest vessels inside radar range.
+///
+/// Stage 3 has 4 USVs and 4 target ships, so every other vessel (7) fits; in the 6v6 and
+/// 12v12 generalisation suites the 8 nearest are the ones that can reach the ship domain
+/// within the shield's horizon, and the radar sectors still show the rest.
+pub const MAX_TRACKS: usize = 8;
+
+/// Directions of the boundary-distance rays: 8, every 45 degrees clockwise from the bow.
+pub const BOUNDARY_DIRS: usize = 8;
+
+/// Range limit of a boundary-distance ray, metres; a reading equal to this means the
+/// navigable-water boundary is farther away.
+pub const BOUNDARY_MAX_RANGE_M: f32 = 100.0;
+
+/// Largest accepted |position| component, m (a port map spans a few km).
+pub const MAX_ABS_POSITION_M: f32 = 100_000.0;
+/// Largest accepted speed component (own or relative), m/s.
+pub const MAX_ABS_SPEED_M_S: f32 = 30.0;
+/// Largest accepted |yaw rate|, rad/s.
+pub const MAX_ABS_YAW_RATE: f32 = 5.0;
+/// Largest accepted track age, s (older tracks must be dropped by the tracker).
+pub const MAX_TRACK_AGE_S: f32 = 600.0;
+
+/// The own vessel's navigation state in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OwnState {
+    /// Position east of the map origin, m.
+    pub x: f32,
+    /// Position north of the map origin, m.
+    pub y: f32,
+    /// Heading, rad, counter-clockwise from east.
+    pub psi: f32,
+    /// Surge speed, m/s (body x).
+    pub u: f32,
+    /// Sway speed, m/s (body y, positive to port).
+    pub v: f32,
+    /// Yaw rate, rad/s (positive counter-clockwise).
+    pub r: f32,
+}
+
+/// One tracked vessel, relative to the own vessel, in **world-aligned** axes.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Track {
+    /// Target position minus own position, east component, m.
+    pub dx: f32,
+    /// Target position minus own position, north component, m.
+    pub dy: f32,
+    /// Target velocity minus own velocity (over ground), east component, m/s.
+    pub dvx: f32,
+    /// Target velocity minus own velocity (over ground), north component, m/s.
+    pub dvy: f32,
+    /// Time since the track was last updated by a measurement, s.
+    pub age_s: f32,
+    /// Whether this slot holds a track; invalid slots are all zero.
+    pub valid: bool,
+}
+
+/// One vessel's sensing for one tick: what the autopilot sees, and all it sees.
+///
+/// Tracks are sorted nearest first; unused slots are `Track::default()` (zero, invalid).
+/// Radar sector `i` is centred on relative bearing `i * 10 deg` clockwise from the bow and
+/// holds the range of the nearest return (land, obstacle or hull) in that sector, or
+/// [`RADAR_MAX_RANGE_M`]. Boundary ray `j` points `j * 45 deg` clockwise from the bow and
+/// holds the distance to the edge of navigable water, or [`BOUNDARY_MAX_RANGE_M`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorFrame {
+    /// The vessel this frame belongs to.
+    pub vessel_id: u32,
+    /// Sequence number, +1 per frame from the same source.
+    pub seq: u64,
+    /// Source timestamp (simulation or sensor clock), ns.
+    pub stamp_ns: u64,
+    /// Own navigation state.
+    pub own: OwnState,
+    /// Goal position east of the origin, m.
+    pub goal_x: f32,
+    /// Goal position north of the origin, m.
+    pub goal_y: f32,
+    /// Radar ranges per sector, m, in `[0, RADAR_MAX_RANGE_M]`.
+    pub radar: [f32; RADAR_SECTORS],
+    /// The `MAX_TRACKS` nearest vessel tracks, nearest first, zero-padded.
+    pub tracks: [Track; MAX_TRACKS],
+    /// Distances to the navigable-water boundary per ray, m, in `[0, BOUNDARY_MAX_RANGE_M]`.
+    pub boundary: [f32; BOUNDARY_DIRS],
+}
+
+impl Default for SensorFrame {
+    fn default() -> Self {
+        Self {
+            vessel_id: 0,
+            seq: 0,
+            stamp_ns: 0,
+            own: OwnState::default(),
+            goal_x: 0.0,
+            goal_y: 0.0,
+            radar: [RADAR_MAX_RANGE_M; RADAR_SECTORS],
+            tracks: [Track::default(); MAX_TRACKS],
+            boundary: [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS],
+        }
+    }
+}
+
+/// The radar sector that contains a relative bearing (radians clockwise from the bow).
+#[inline]
+pub fn radar_sector_of(bearing_cw: f32) -> usize {
+    let b = wrap_2pi(bearing_cw + 0.5 * RADAR_SECTOR_WIDTH);
+    ((b / RADAR_SECTOR_WIDTH) as usize).min(RADAR_SECTORS - 1)
+}
+
+/// Why a message's content was rejected: the first offending field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FieldError {
+    /// The named field is NaN or infinite.
+    NonFinite(&'static str),
+    /// The named field is finite but outside its documented range.
+    OutOfRange(&'static str),
+}
+
+#[inline]
+fn check(v: f32, lo: f32, hi: f32, name: &'static str) -> Result<(), FieldError> {
+    if !v.is_finite() {
+        Err(FieldError::NonFinite(name))
+    } else if v < lo || v > hi {
+        Err(FieldError::OutOfRange(name))
+    } else {
+        Ok(())
+    }
+}
+
+impl SensorFrame {
+    /// Checks every field against its documented range; the first failure is returned.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let p = MAX_ABS_POSITION_M;
+        let s = MAX_ABS_SPEED_M_S;
+        let o = &self.own;
+        check(o.x, -p, p, "own.x")?;
+        check(o.y, -p, p, "own.y")?;
+        check(o.psi, -7.0, 7.0, "own.psi")?;
+        check(o.u, -s, s, "own.u")?;
+        check(o.v, -s, s, "own.v")?;
+        check(o.r, -MAX_ABS_YAW_RATE, MAX_ABS_YAW_RATE, "own.r")?;
+        check(self.goal_x, -p, p, "goal_x")?;
+        check(self.goal_y, -p, p, "goal_y")?;
+        for &d in &self.radar {
+            check(d, 0.0, RADAR_MAX_RANGE_M, "radar")?;
+        }
+        for t in &self.tracks {
+            check(t.dx, -p, p, "track.dx")?;
+            check(t.dy, -p, p, "track.dy")?;
+            check(t.dvx, -2.0 * s, 2.0 * s, "track.dvx")?;
+            check(t.dvy, -2.0 * s, 2.0 * s, "track.dvy")?;
+            check(t.age_s, 0.0, MAX_TRACK_AGE_S, "track.age_s")?;
+        }
+        for &d in &self.boundary {
+            check(d, 0.0, BOUNDARY_MAX_RANGE_M, "boundary")?;
+        }
+        Ok(())
+    }
+}
+
+/// Who decided a [`Command`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[repr(u8)]
+pub enum Mode {
+    /// The policy's action, unchanged.
+    #[default]
+    Autonomous = 0,
+    /// The safety shield replaced the policy's action; `reasons` says why.
+    ShieldOverride = 1,
+    /// A failsafe holds the vessel in its minimum-risk state; `reasons` says why.
+    Failsafe = 2,
+}
+
+impl Mode {
+    /// The mode of a wire byte, if it names one.
+    pub fn from_u8(b: u8) -> Option<Self> {
+        match b {
+            0 => Some(Self::Autonomous),
+            1 => Some(Self::ShieldOverride),
+            2 => Some(Self::Failsafe),
+            _ => None,
+        }
+    }
+}
+
+/// Reason flags of a [`Command`] (a bit set; several may be raised at once).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub struct Reasons(pub u32);
+
+impl Reasons {
+    /// No reason: an autonomous command.
+    pub const NONE: Self = Self(0);
+    /// Shield: the predicted track entered another vessel's ship domain.
+    pub const SHIELD_VESSEL: Self = Self(1 << 0);
+    /// Shield: the predicted track came within the land/obstacle margin.
+    pub const SHIELD_LAND: Self = Self(1 << 1);
+    /// Shield: no candidate was safe; the minimum-risk command was chosen.
+    pub const SHIELD_NO_SAFE: Self = Self(1 << 2);
+    /// Failsafe: no sensor frame yet, or the last is older than the timeout.
+    pub const STALE_SENSORS: Self = Self(1 << 8);
+    /// Failsafe: the sensor sequence number went backwards.
+    pub const SEQ_BACKWARDS: Self = Self(1 << 9);
+    /// Failsafe: the sensor sequence number stopped advancing (frozen source).
+    pub const SEQ_STUCK: Self = Self(1 << 10);
+    /// Failsafe: a frame had a non-finite or out-of-range field.
+    pub const INVALID_FRAME: Self = Self(1 << 11);
+    /// Failsafe: frames failed their CRC.
+    pub const CRC_FAILURE: Self = Self(1 << 12);
+    /// Failsafe: the policy produced a non-finite output.
+    pub const POLICY_NON_FINITE: Self = Self(1 << 13);
+    /// Failsafe: latched, waiting for enough consecutive good frames to recover.
+    pub const RECOVERING: Self = Self(1 << 14);
+    /// Every defined bit.
+    pub const ALL: Self = Self(0b111 | (0x7f << 8));
+
+    /// Whether every bit of `other` is set in `self`.
+    #[inline]
+    pub const fn contains(self, other: Self) -> bool {
+        self.0 & other.0 == other.0
+    }
+    /// `self` with the bits of `other` set.
+    #[inline]
+    pub const fn with(self, other: Self) -> Self {
+        Self(self.0 | other.0)
+    }
+    /// Whether no bit is set.
+    #[inline]
+    pub const fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+}
+
+/// Largest accepted |commanded surge speed|, m/s.
+pub const MAX_ABS_SURGE_DEMAND: f32 = 10.0;
+
+/// The autopilot's demand to the vessel's low-level controller, once per tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// The vessel commanded.
+    pub vessel_id: u32,
+    /// Command sequence number, +1 per tick of the autopilot.
+    pub seq: u64,
+    /// Autopilot clock at the tick that produced it, ns.
+    pub stamp_ns: u64,
+    /// Sequence number of the sensor frame this command answers (0: none yet).
+    pub sensor_seq: u64,
+    /// Demanded yaw rate, rad/s, counter-clockwise positive (starboard turn negative).
+    pub yaw_rate: f32,
+    /// Demanded surge speed, m/s.
+    pub surge_speed: f32,
+    /// Who decided it.
+    pub mode: Mode,
+    /// Why, when not autonomous.
+    pub reasons: Reasons,
+}
+
+impl Command {
+    /// Checks every field against its documented range.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        check(
+            self.yaw_rate,
+            -MAX_ABS_YAW_RATE,
+            MAX_ABS_YAW_RATE,
+            "yaw_rate",
+        )?;
+        check(
+            self.surge_speed,
+            -MAX_ABS_SURGE_DEMAND,
+            MAX_ABS_SURGE_DEMAND,
+            "surge_speed",
+        )?;
+        if self.reasons.0 & !Reasons::ALL.0 != 0 {
+            return Err(FieldError::OutOfRange("reasons"));
+        }
+        Ok(())
+    }
+}
+
+/// The autopilot's health report: tick timing and fault counters since start.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Status {
+    /// The vessel reporting.
+    pub vessel_id: u32,
+    /// Status sequence number.
+    pub seq: u64,
+    /// Autopilot clock, ns.
+    pub stamp_ns: u64,
+    /// Mode of the latest command.
+    pub mode: Mode,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks that started after their deadline.
+    pub overruns: u64,
+    /// Duration of the latest tick's computation, ns.
+    pub last_tick_ns: u32,
+    /// Longest tick computation so far, ns.
+    pub max_tick_ns: u32,
+    /// Valid sensor frames accepted.
+    pub frames_ok: u64,
+    /// Frames rejected by their CRC.
+    pub frames_crc: u64,
+    /// Frames rejected for any other decoding reason (magic, version, schema, length).
+    pub frames_malformed: u64,
+    /// Frames rejected for a non-finite or out-of-range field.
+    pub frames_invalid: u64,
+    /// Frames ignored because their sequence went backwards or repeated.
+    pub frames_out_of_order: u64,
+    /// Times the sensors went stale (entries into that failsafe).
+    pub stale_events: u64,
+    /// Times the source froze (sequence stuck).
+    pub stuck_events: u64,
+    /// Policy outputs that were non-finite.
+    pub policy_non_finite: u64,
+    /// Ticks in which the shield overrode the policy.
+    pub shield_overrides: u64,
+    /// Ticks spent in failsafe.
+    pub failsafe_ticks: u64,
+}

@@ -1,0 +1,287 @@
+//! The observation builder: [`SensorFrame`] -> `[f32; OBS_DIM]`, in the own vessel's body
+//! frame and normalised, after the paper's observation vector (own motion, goal,
+//! surrounding vessels, radar ranges/bearings) plus the boundary distances.
+//!
+//! Architecture invariant: the *only* place normalisation lives. Training, evaluation,
+//! SIL and the onboard tick all call [`observe`]; nothing else turns sensing into policy
+//! input. It is deterministic, allocation-free and panic-free.
+//!
+//! # Layout (normalisation version [`NORM_VERSION`])
+//!
+//! | index            | feature                                   | normalisation            |
+//! |------------------|-------------------------------------------|--------------------------|
+//! | 0..3             | own surge `u`, sway `v`, yaw rate `r`     | `u/U`, `v/U`, `r/R`, clipped to ±2 |
+//! | 3..6             | goal: `cos b`, `sin b`, distance          | `b` = body bearing (CCW from bow); `tanh(d / 100 m)` |
+//! | 6..6+6K          | per track: body `px`, `py`, `vx`, `vy`, proximity, valid | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1`; all 0 when invalid |
+//! | then S           | radar proximity per sector                | `1 - d / 200 m`          |
+//! | then B           | boundary proximity per ray                | `1 - d / 100 m`          |
+//!
+//! `U` = 2.5 m/s, `R` = 0.35 rad/s: the default action limits, so a full-speed,
+//! full-turn vessel reads 1. Proximities make "nothing there" exactly 0, so an empty
+//! sector or an empty track slot carries no signal. Radar sectors and boundary rays are
+//! already body-relative (their index is their bearing), so they need no rotation; the
+//! paper's `(d_i, theta_i)` pairs are `(d_i, i * 10 deg)` here.
+
+use crate::frame::world_to_body;
+use crate::messages::{
+    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTORS, SensorFrame,
+};
+use serde::{Deserialize, Serialize};
+
+/// Version of the normalisation below; bump on any change so old policies are refused.
+pub const NORM_VERSION: u32 = 1;
+
+/// Features per track slot.
+pub const TRACK_FEATURES: usize = 6;
+
+/// Observation dimension.
+pub const OBS_DIM: usize = 3 + 3 + TRACK_FEATURES * MAX_TRACKS + RADAR_SECTORS + BOUNDARY_DIRS;
+
+/// Speed normalisation `U`, m/s.
+pub const SPEED_NORM: f32 = 2.5;
+/// Yaw-rate normalisation `R`, rad/s.
+pub const YAW_RATE_NORM: f32 = 0.35;
+/// Goal distance scale, m.
+pub const GOAL_DIST_SCALE: f32 = 100.0;
+/// Relative velocity normalisation, m/s.
+pub const REL_SPEED_NORM: f32 = 5.0;
+/// Clip of the motion features.
+pub const MOTION_CLIP: f32 = 2.0;
+
+/// The observation layout a policy was trained with; recorded in every policy file and
+/// checked on load.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationLayout {
+    /// Observation dimension.
+    pub obs_dim: u32,
+    /// Radar sectors `S`.
+    pub radar_sectors: u32,
+    /// Track slots `K`.
+    pub max_tracks: u32,
+    /// Boundary rays `B`.
+    pub boundary_dirs: u32,
+    /// Normalisation version.
+    pub norm_version: u32,
+}
+
+impl ObservationLayout {
+    /// The layout of this build.
+    pub const CURRENT: Self = Self {
+        obs_dim: OBS_DIM as u32,
+        radar_sectors: RADAR_SECTORS as u32,
+        max_tracks: MAX_TRACKS as u32,
+        boundary_dirs: BOUNDARY_DIRS as u32,
+        norm_version: NORM_VERSION,
+    };
+}
+
+/// Writes values into consecutive slots; surplus writes are ignored (the layout is
+/// sized so there are none) — no index, no panic.
+struct Cursor<'a, I: Iterator<Item = &'a mut f32>>(I);
+
+impl<'a, I: Iterator<Item = &'a mut f32>> Cursor<'a, I> {
+    #[inline(always)]
+    fn put(&mut self, v: f32) {
+        if let Some(slot) = self.0.next() {
+            *slot = v;
+        }
+    }
+}
+
+/// Builds the policy input of one frame into `out`.
+///
+/// Non-finite inputs propagate to the output (the onboard validator rejects such frames
+/// before they get here; the trainer's frames are finite by construction).
+pub fn observe(frame: &SensorFrame, out: &mut [f32; OBS_DIM]) {
+    let mut c = Cursor(out.iter_mut());
+    let own = &frame.own;
+    let psi = own.psi;
+    c.put((own.u / SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
+    c.put((own.v / SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
+    c.put((own.r / YAW_RATE_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
+
+    let (gx, gy) = world_to_body(frame.goal_x - own.x, frame.goal_y - own.y, psi);
+    let d = gx.hypot(gy);
+    let (cb, sb) = if d > 1e-3 {
+        (gx / d, gy / d)
+    } else {
+        (1.0, 0.0)
+    };
+    c.put(cb);
+    c.put(sb);
+    c.put((d / GOAL_DIST_SCALE).tanh());
+
+    for t in &frame.tracks {
+        if t.valid {
+            let (px, py) = world_to_body(t.dx, t.dy, psi);
+            let (vx, vy) = world_to_body(t.dvx, t.dvy, psi);
+            let dist = px.hypot(py);
+            c.put((px / RADAR_MAX_RANGE_M).clamp(-MOTION_CLIP, MOTION_CLIP));
+            c.put((py / RADAR_MAX_RANGE_M).clamp(-MOTION_CLIP, MOTION_CLIP));
+            c.put((vx / REL_SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
+            c.put((vy / REL_SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
+            c.put((1.0 - dist / RADAR_MAX_RANGE_M).max(0.0));
+            c.put(1.0);
+        } else {
+            for _ in 0..TRACK_FEATURES {
+                c.put(0.0);
+            }
+        }
+    }
+    for &r in &frame.radar {
+        c.put(1.0 - r / RADAR_MAX_RANGE_M);
+    }
+    for &b in &frame.boundary {
+        c.put(1.0 - b / BOUNDARY_MAX_RANGE_M);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::body_to_world;
+    use crate::messages::{OwnState, Track};
+
+    fn sample() -> SensorFrame {
+        let mut f = SensorFrame {
+            own: OwnState {
+                x: 120.0,
+                y: -40.0,
+                psi: 0.3,
+                u: 2.0,
+                v: -0.1,
+                r: 0.05,
+            },
+            goal_x: 420.0,
+            goal_y: 260.0,
+            ..SensorFrame::default()
+        };
+        f.tracks[0] = Track {
+            dx: 60.0,
+            dy: 20.0,
+            dvx: -3.0,
+            dvy: 0.5,
+            age_s: 0.5,
+            valid: true,
+        };
+        f.tracks[1] = Track {
+            dx: -80.0,
+            dy: 110.0,
+            dvx: 1.0,
+            dvy: -1.0,
+            age_s: 1.0,
+            valid: true,
+        };
+        f.radar[0] = 50.0;
+        f.radar[9] = 150.0;
+        f.boundary[2] = 30.0;
+        f
+    }
+
+    #[test]
+    fn golden_vector_pins_the_normalisation() {
+        let f = SensorFrame {
+            own: OwnState {
+                x: 10.0,
+                y: 20.0,
+                psi: core::f32::consts::FRAC_PI_2,
+                u: 1.25,
+                v: 0.5,
+                r: -0.175,
+            },
+            goal_x: 10.0,
+            goal_y: 120.0, // 100 m dead ahead
+            tracks: {
+                let mut t = [Track::default(); MAX_TRACKS];
+                // 100 m east = starboard beam; closing westward at 2 m/s.
+                t[0] = Track {
+                    dx: 100.0,
+                    dy: 0.0,
+                    dvx: -2.0,
+                    dvy: 0.0,
+                    age_s: 0.0,
+                    valid: true,
+                };
+                t
+            },
+            radar: {
+                let mut r = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
+                r[9] = 100.0;
+                r
+            },
+            boundary: {
+                let mut b = [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS];
+                b[6] = 25.0;
+                b
+            },
+            ..SensorFrame::default()
+        };
+        let mut o = [f32::NAN; OBS_DIM];
+        observe(&f, &mut o);
+        let mut want = [0.0f32; OBS_DIM];
+        want[..6].copy_from_slice(&[0.5, 0.2, -0.5, 1.0, 0.0, 1.0f32.tanh()]);
+        // Track 0 in body frame: starboard beam is body -y; velocity west = body +y.
+        want[6..12].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 1.0]);
+        let radar0 = 6 + TRACK_FEATURES * MAX_TRACKS;
+        want[radar0 + 9] = 0.5;
+        let bnd0 = radar0 + RADAR_SECTORS;
+        want[bnd0 + 6] = 0.75;
+        for (i, (g, w)) in o.iter().zip(want.iter()).enumerate() {
+            assert!((g - w).abs() < 1e-5, "index {i}: got {g}, want {w}");
+        }
+        assert_eq!(OBS_DIM, 98);
+    }
+
+    #[test]
+    fn rotating_and_translating_the_world_leaves_the_observation_unchanged() {
+        let base = sample();
+        let mut o0 = [0.0; OBS_DIM];
+        observe(&base, &mut o0);
+        for k in 0..64 {
+            let th = -3.1 + k as f32 * 0.1;
+            let (tx, ty) = (k as f32 * 37.0 - 900.0, 500.0 - k as f32 * 21.0);
+            let rot = |x: f32, y: f32| body_to_world(x, y, th);
+            let mut f = base;
+            let (x, y) = rot(base.own.x, base.own.y);
+            f.own.x = x + tx;
+            f.own.y = y + ty;
+            f.own.psi = crate::frame::wrap_pi(base.own.psi + th);
+            let (gx, gy) = rot(base.goal_x, base.goal_y);
+            f.goal_x = gx + tx;
+            f.goal_y = gy + ty;
+            for (t, t0) in f.tracks.iter_mut().zip(base.tracks.iter()) {
+                (t.dx, t.dy) = rot(t0.dx, t0.dy);
+                (t.dvx, t.dvy) = rot(t0.dvx, t0.dvy);
+            }
+            let mut o = [0.0; OBS_DIM];
+            observe(&f, &mut o);
+            for (i, (a, b)) in o.iter().zip(o0.iter()).enumerate() {
+                assert!((a - b).abs() < 2e-4, "theta {th}: index {i}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn empty_world_reads_zero_outside_own_and_goal() {
+        let f = SensorFrame::default();
+        let mut o = [1.0; OBS_DIM];
+        observe(&f, &mut o);
+        assert!(o[6..].iter().all(|&v| v == 0.0));
+        assert_eq!(
+            &o[3..5],
+            &[1.0, 0.0],
+            "goal on top of own ship reads straight ahead"
+        );
+    }
+
+    #[test]
+    fn observe_is_deterministic_and_bounded_for_valid_frames() {
+        let f = sample();
+        let (mut a, mut b) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
+        observe(&f, &mut a);
+        observe(&f, &mut b);
+        assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+        assert!(a.iter().all(|v| v.is_finite() && v.abs() <= MOTION_CLIP));
+    }
+}

@@ -1,0 +1,455 @@
+//! Wire-format tests at the crate boundary: round trips over many random messages of
+//! every kind, every truncation, every single-bit flip, and random garbage.
+
+use portpilot_protocol::messages::{
+    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE, MAX_TRACKS,
+    OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS,
+};
+use portpilot_protocol::wire::{self, HEADER_LEN, Kind, WireError, WireMessage};
+use portpilot_protocol::{Command, Mode, Reasons, SensorFrame, Status, Track};
+use proptest::prelude::*;
+
+const CASES: u32 = 100_000;
+
+fn own() -> impl Strategy<Value = OwnState> {
+    (
+        -5000.0f32..5000.0,
+        -5000.0f32..5000.0,
+        -core::f32::consts::PI..core::f32::consts::PI,
+        -3.0f32..3.0,
+        -1.0f32..1.0,
+        -1.0f32..1.0,
+    )
+        .prop_map(|(x, y, psi, u, v, r)| OwnState { x, y, psi, u, v, r })
+}
+
+fn track() -> impl Strategy<Value = Track> {
+    (
+        -300.0f32..300.0,
+        -300.0f32..300.0,
+        -8.0f32..8.0,
+        -8.0f32..8.0,
+        0.0f32..30.0,
+        any::<bool>(),
+    )
+        .prop_map(|(dx, dy, dvx, dvy, age_s, valid)| {
+            if valid {
+                Track {
+                    dx,
+                    dy,
+                    dvx,
+                    dvy,
+                    age_s,
+                    valid,
+                }
+            } else {
+                Track::default()
+            }
+        })
+}
+
+fn sensor_frame() -> impl Strategy<Value = SensorFrame> {
+    (
+        any::<u32>(),
+        any::<u64>(),
+        any::<u64>(),
+        own(),
+        (-5000.0f32..5000.0, -5000.0f32..5000.0),
+        prop::array::uniform32(0.0f32..=RADAR_MAX_RANGE_M),
+        prop::array::uniform4(0.0f32..=RADAR_MAX_RANGE_M),
+        prop::array::uniform8(track()),
+        prop::array::uniform8(0.0f32..=BOUNDARY_MAX_RANGE_M),
+    )
+        .prop_map(
+            |(vessel_id, seq, stamp_ns, own, (goal_x, goal_y), r32, r4, tracks, boundary)| {
+                let mut radar = [0.0; RADAR_SECTORS];
+                for (slot, v) in radar.iter_mut().zip(r32.iter().chain(r4.iter())) {
+                    *slot = *v;
+                }
+                SensorFrame {
+                    vessel_id,
+                    seq,
+                    stamp_ns,
+                    own,
+                    goal_x,
+                    goal_y,
+                    radar,
+                    tracks,
+                    boundary,
+                }
+            },
+        )
+}
+
+fn mode() -> impl Strategy<Value = Mode> {
+    prop_oneof![
+        Just(Mode::Autonomous),
+        Just(Mode::ShieldOverride),
+        Just(Mode::Failsafe)
+    ]
+}
+
+fn command() -> impl Strategy<Value = Command> {
+    (
+        any::<u32>(),
+        any::<u64>(),
+        any::<u64>(),
+        any::<u64>(),
+        -MAX_ABS_YAW_RATE..=MAX_ABS_YAW_RATE,
+        -MAX_ABS_SURGE_DEMAND..=MAX_ABS_SURGE_DEMAND,
+        mode(),
+        any::<u32>(),
+    )
+        .prop_map(
+            |(vessel_id, seq, stamp_ns, sensor_seq, yaw_rate, surge_speed, mode, r)| Command {
+                vessel_id,
+                seq,
+                stamp_ns,
+                sensor_seq,
+                yaw_rate,
+                surge_speed,
+                mode,
+                reasons: Reasons(r & Reasons::ALL.0),
+            },
+        )
+}
+
+fn status() -> impl Strategy<Value = Status> {
+    (
+        (
+            any::<u32>(),
+            any::<u64>(),
+            any::<u64>(),
+            mode(),
+            any::<u32>(),
+            any::<u32>(),
+        ),
+        prop::array::uniform12(any::<u64>()),
+    )
+        .prop_map(|((vessel_id, seq, stamp_ns, mode, last, max), c)| Status {
+            vessel_id,
+            seq,
+            stamp_ns,
+            mode,
+            last_tick_ns: last,
+            max_tick_ns: max,
+            ticks: c[0],
+            overruns: c[1],
+            frames_ok: c[2],
+            frames_crc: c[3],
+            frames_malformed: c[4],
+            frames_invalid: c[5],
+            frames_out_of_order: c[6],
+            stale_events: c[7],
+            stuck_events: c[8],
+            policy_non_finite: c[9],
+            shield_overrides: c[10],
+            failsafe_ticks: c[11],
+        })
+}
+
+fn round_trip<M: WireMessage + PartialEq + core::fmt::Debug>(m: &M) -> Result<(), TestCaseError> {
+    let mut buf = [0u8; 512];
+    let n = m
+        .encode(&mut buf)
+        .map_err(|e| TestCaseError::fail(format!("{e}")))?;
+    prop_assert_eq!(n, M::WIRE_LEN);
+    let back = M::decode(&buf[..n]).map_err(|e| TestCaseError::fail(format!("{e}")))?;
+    prop_assert_eq!(&back, m);
+    // Decoding into an existing value gives the same.
+    let mut into = M::decode(&buf[..n]).unwrap();
+    into.decode_from(&buf[..n]).unwrap();
+    prop_assert_eq!(&into, m);
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: CASES, failure_persistence: None, ..ProptestConfig::default() })]
+
+    #[test]
+    fn sensor_frames_round_trip(f in sensor_frame()) {
+        round_trip(&f)?;
+    }
+
+    #[test]
+    fn commands_round_trip(c in command()) {
+        round_trip(&c)?;
+    }
+
+    #[test]
+    fn statuses_round_trip(s in status()) {
+        round_trip(&s)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 20_000, failure_persistence: None, ..ProptestConfig::default() })]
+
+    /// Random garbage of any length, with or without a valid magic, never panics and is
+    /// never accepted as a message.
+    #[test]
+    fn garbage_never_panics(mut bytes in prop::collection::vec(any::<u8>(), 0..600), magic in any::<bool>()) {
+        if magic && bytes.len() >= 4 {
+            bytes[..4].copy_from_slice(&wire::MAGIC);
+        }
+        prop_assert!(SensorFrame::decode(&bytes).is_err());
+        prop_assert!(Command::decode(&bytes).is_err());
+        prop_assert!(Status::decode(&bytes).is_err());
+        let _ = wire::peek_header(&bytes);
+    }
+}
+
+fn sample_frame() -> SensorFrame {
+    let mut f = SensorFrame {
+        vessel_id: 3,
+        seq: 42,
+        stamp_ns: 21_000_000_000,
+        own: OwnState {
+            x: 12.5,
+            y: -30.0,
+            psi: 1.0,
+            u: 2.0,
+            v: 0.1,
+            r: -0.05,
+        },
+        goal_x: 300.0,
+        goal_y: 250.0,
+        ..SensorFrame::default()
+    };
+    f.radar[4] = 80.0;
+    f.tracks[0] = Track {
+        dx: 40.0,
+        dy: 10.0,
+        dvx: -2.0,
+        dvy: 0.0,
+        age_s: 0.5,
+        valid: true,
+    };
+    f
+}
+
+fn encoded<M: WireMessage>(m: &M) -> Vec<u8> {
+    let mut buf = vec![0u8; M::WIRE_LEN];
+    m.encode(&mut buf).unwrap();
+    buf
+}
+
+/// A decoder of one message kind, reporting only the outcome.
+type Decode = fn(&[u8]) -> Result<(), WireError>;
+
+fn all_kinds() -> Vec<(Vec<u8>, Decode)> {
+    let cmd = Command {
+        vessel_id: 3,
+        seq: 7,
+        stamp_ns: 9,
+        sensor_seq: 42,
+        yaw_rate: -0.2,
+        surge_speed: 1.5,
+        mode: Mode::ShieldOverride,
+        reasons: Reasons::SHIELD_VESSEL,
+    };
+    let st = Status {
+        vessel_id: 3,
+        ticks: 100,
+        frames_crc: 2,
+        ..Status::default()
+    };
+    vec![
+        (encoded(&sample_frame()), |b| {
+            SensorFrame::decode(b).map(|_| ())
+        }),
+        (encoded(&cmd), |b| Command::decode(b).map(|_| ())),
+        (encoded(&st), |b| Status::decode(b).map(|_| ())),
+    ]
+}
+
+#[test]
+fn every_truncation_is_a_short_buffer() {
+    for (bytes, decode) in all_kinds() {
+        for n in 0..bytes.len() {
+            assert_eq!(
+                decode(&bytes[..n]),
+                Err(WireError::ShortBuffer {
+                    needed: bytes.len(),
+                    got: n
+                }),
+                "length {n}"
+            );
+        }
+        assert_eq!(decode(&bytes), Ok(()));
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert!(matches!(
+            decode(&longer),
+            Err(WireError::TrailingBytes { .. })
+        ));
+    }
+}
+
+#[test]
+fn every_single_bit_flip_is_rejected_with_the_right_error() {
+    for (bytes, decode) in all_kinds() {
+        for bit in 0..bytes.len() * 8 {
+            let mut b = bytes.clone();
+            b[bit / 8] ^= 1 << (bit % 8);
+            let err = decode(&b).expect_err("flip accepted");
+            if bit < 32 {
+                assert_eq!(err, WireError::BadMagic, "bit {bit}");
+            } else {
+                assert!(
+                    matches!(err, WireError::CrcMismatch { .. }),
+                    "bit {bit}: {err:?}"
+                );
+            }
+        }
+    }
+}
+
+/// Re-seals a modified buffer with a valid CRC, as a peer with another build would send.
+fn reseal(b: &mut [u8]) {
+    let n = b.len() - 4;
+    let crc = portpilot_protocol::crc32c::crc32c(&b[..n]);
+    b[n..].copy_from_slice(&crc.to_le_bytes());
+}
+
+#[test]
+fn header_rejections_name_their_reason() {
+    let good = encoded(&sample_frame());
+
+    let mut b = good.clone();
+    b[4] = 2;
+    reseal(&mut b);
+    assert_eq!(SensorFrame::decode(&b), Err(WireError::UnknownVersion(2)));
+
+    // A command is not a sensor frame, even at the right length and CRC.
+    let cmd = encoded(&Command::default());
+    assert_eq!(Command::decode(&cmd).map(|_| ()), Ok(()),);
+    let mut b = good.clone();
+    b[5] = Kind::Command as u8;
+    reseal(&mut b);
+    assert_eq!(
+        SensorFrame::decode(&b),
+        Err(WireError::WrongKind {
+            expected: 1,
+            got: 2
+        })
+    );
+
+    let mut b = good.clone();
+    b[8] ^= 0x55;
+    reseal(&mut b);
+    assert!(matches!(
+        SensorFrame::decode(&b),
+        Err(WireError::SchemaMismatch { .. })
+    ));
+
+    let mut b = good.clone();
+    b[6] = 1;
+    reseal(&mut b);
+    assert_eq!(
+        SensorFrame::decode(&b),
+        Err(WireError::OutOfRange("header.reserved"))
+    );
+}
+
+#[test]
+fn field_rejections_name_the_field() {
+    let mut f = sample_frame();
+    f.own.u = f32::NAN;
+    let mut buf = vec![0u8; SensorFrame::WIRE_LEN];
+    assert_eq!(
+        f.encode(&mut buf),
+        Err(WireError::NonFinite("own.u")),
+        "encoder refuses too"
+    );
+    f.encode_unvalidated(&mut buf).unwrap();
+    assert_eq!(
+        SensorFrame::decode(&buf),
+        Err(WireError::NonFinite("own.u"))
+    );
+
+    let mut f = sample_frame();
+    f.radar[7] = RADAR_MAX_RANGE_M + 1.0;
+    f.encode_unvalidated(&mut buf).unwrap();
+    assert_eq!(
+        SensorFrame::decode(&buf),
+        Err(WireError::OutOfRange("radar"))
+    );
+
+    let mut f = sample_frame();
+    f.tracks[MAX_TRACKS - 1].age_s = -1.0;
+    f.encode_unvalidated(&mut buf).unwrap();
+    assert_eq!(
+        SensorFrame::decode(&buf),
+        Err(WireError::OutOfRange("track.age_s"))
+    );
+
+    let mut f = sample_frame();
+    f.boundary[BOUNDARY_DIRS - 1] = f32::INFINITY;
+    f.encode_unvalidated(&mut buf).unwrap();
+    assert_eq!(
+        SensorFrame::decode(&buf),
+        Err(WireError::NonFinite("boundary"))
+    );
+
+    // A track flag other than 0/1.
+    let good = encoded(&sample_frame());
+    let mut b = good.clone();
+    let flags0 = HEADER_LEN + 4 * (8 + RADAR_SECTORS) + 20;
+    b[flags0] = 2;
+    reseal(&mut b);
+    assert_eq!(
+        SensorFrame::decode(&b),
+        Err(WireError::OutOfRange("track.flags"))
+    );
+
+    // Command: unknown mode byte, undefined reason bit, yaw rate out of range.
+    let c = Command {
+        yaw_rate: 0.1,
+        surge_speed: 1.0,
+        ..Command::default()
+    };
+    let good = encoded(&c);
+    let mut b = good.clone();
+    b[HEADER_LEN + 16] = 9;
+    reseal(&mut b);
+    assert_eq!(Command::decode(&b), Err(WireError::OutOfRange("mode")));
+    let mut b = good.clone();
+    b[HEADER_LEN + 23] = 0x80;
+    reseal(&mut b);
+    assert_eq!(Command::decode(&b), Err(WireError::OutOfRange("reasons")));
+    let c = Command {
+        yaw_rate: 50.0,
+        ..Command::default()
+    };
+    let mut buf = vec![0u8; Command::WIRE_LEN];
+    assert_eq!(c.encode(&mut buf), Err(WireError::OutOfRange("yaw_rate")));
+}
+
+#[test]
+fn encode_refuses_a_short_output_buffer() {
+    let mut small = [0u8; 10];
+    assert_eq!(
+        sample_frame().encode(&mut small),
+        Err(WireError::ShortBuffer {
+            needed: SensorFrame::WIRE_LEN,
+            got: 10
+        })
+    );
+}
+
+#[test]
+fn sizes_and_header_are_as_documented() {
+    assert_eq!(SensorFrame::WIRE_LEN, 32 + 400 + 4);
+    assert_eq!(Command::WIRE_LEN, 32 + 24 + 4);
+    assert_eq!(Status::WIRE_LEN, 32 + 112 + 4);
+    let b = encoded(&sample_frame());
+    assert_eq!(&b[..4], b"PPLT");
+    let h = wire::peek_header(&b).unwrap();
+    assert_eq!(
+        (h.version, h.kind, h.vessel_id, h.seq, h.stamp_ns),
+        (1, 1, 3, 42, 21_000_000_000)
+    );
+    assert_eq!(h.schema, SensorFrame::SCHEMA_HASH);
+    assert_ne!(SensorFrame::SCHEMA_HASH, Command::SCHEMA_HASH);
+}

@@ -1,0 +1,1 @@
+//! Environmental disturbances: wind, waves and current acting on a vessel.

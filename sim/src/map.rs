@@ -1,0 +1,1 @@
+//! Port maps: land and obstacle geometry, loading from TOML, and spatial queries.

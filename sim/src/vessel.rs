@@ -1,0 +1,1 @@
+//! The 3-DOF vessel model and its low-level controller.

@@ -1,0 +1,1 @@
+//! `portpilot-trainer`: shared recurrent PPO with curriculum over the simulator, baselines, ablations, evaluation and the report.

@@ -57,7 +57,7 @@ pub use wire::{WireError, WireMessage};
 
 /// The policy's decision period: one observation, one LSTM step, one command.
 ///
-/// 0.5 s: a ~2 m USV at its 2 m/s cruise covers 1 m per tick, a tenth of its ship
+/// 0.5 s: a ~2 m USV at its 2 m/s cruise covers 1 m per tick, a twentieth of its ship
 /// domain's forward radius, so a decision every tick is fine-grained enough to avoid a
 /// target closing at 4 m/s with many ticks to spare, while a 300 s port transit stays
 /// at ~600 decisions — a horizon PPO with `gamma = 0.99` can credit. The simulator

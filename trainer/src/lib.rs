@@ -1,1 +1,7 @@
 //! `portpilot-trainer`: shared recurrent PPO with curriculum over the simulator, baselines, ablations, evaluation and the report.
+//!
+//! [`net`] is the LSTM actor-critic's batched forward/backward over one parameter
+//! arena; [`adam`] the optimiser and gradient clipping over that arena.
+
+pub mod adam;
+pub mod net;

@@ -1,0 +1,358 @@
+//! The vectorised batch API for training: many worlds x many USVs stepped together,
+//! normalised actions in, observations / rewards / episode flags out through
+//! preallocated buffers, automatic reset, seeded and deterministic whatever the thread
+//! count, able to use every core.
+//!
+//! Agent slot `a = env * usvs_per_env + usv`. After [`Batch::step`]:
+//! * `valid[a]`: the slot's USV was under way at the start of the step, so
+//!   `(obs_before, action, reward, done)` is a real transition; invalid slots (a USV
+//!   that finished while its world's other USVs are still under way) must be masked.
+//! * `done[a]`: the slot's USV terminated in this step (its return ends here).
+//! * `first[a]`: `obs[a]` is the first observation of a new episode (reset recurrent
+//!   state before using it).
+//!
+//! Architecture invariant: a step allocates nothing (buffers are sized at construction;
+//! workers are spawned once and synchronised with barriers), and the results depend only
+//! on the seed, never on the number of threads.
+
+use crate::map::Map;
+use crate::metrics::UsvEpisode;
+use crate::stage::Stage;
+use crate::vessel::Demand;
+use crate::world::{World, WorldConfig};
+use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM, SensorFrame, observe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Barrier, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+
+/// Seed of episode `k` of world `env` under a base seed (SplitMix64 finaliser).
+pub fn episode_seed(base: u64, env: u64, k: u64) -> u64 {
+    let mut z =
+        base ^ env.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ k.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A contiguous range of worlds stepped by one thread, with its slice of the buffers.
+struct Chunk {
+    worlds: Vec<World>,
+    /// Index of the chunk's first world in the batch.
+    env0: usize,
+    /// Episodes started per world (for seeds).
+    episodes: Vec<u64>,
+    base_seed: u64,
+    usvs: usize,
+    spec: ActionSpec,
+    actions: Vec<f32>,
+    obs: Vec<f32>,
+    rewards: Vec<f32>,
+    valid: Vec<bool>,
+    done: Vec<bool>,
+    first: Vec<bool>,
+    finished: Vec<UsvEpisode>,
+    frame: SensorFrame,
+    demands: Vec<Demand>,
+}
+
+impl Chunk {
+    fn observe_world(&mut self, w: usize) {
+        let usvs = self.usvs;
+        let Some(world) = self.worlds.get_mut(w) else {
+            return;
+        };
+        for i in 0..usvs {
+            let a = w * usvs + i;
+            let Some(dst) = self.obs.get_mut(a * OBS_DIM..(a + 1) * OBS_DIM) else {
+                continue;
+            };
+            if world.usvs.get(i).is_some_and(|u| u.active) {
+                world.sense(i, &mut self.frame);
+                let mut o = [0.0f32; OBS_DIM];
+                observe(&self.frame, &mut o);
+                dst.copy_from_slice(&o);
+            } else {
+                dst.fill(0.0);
+            }
+        }
+    }
+
+    fn reset_all(&mut self) {
+        for w in 0..self.worlds.len() {
+            let seed = episode_seed(self.base_seed, (self.env0 + w) as u64, 0);
+            if let Some(world) = self.worlds.get_mut(w) {
+                world.reset(seed);
+            }
+            if let Some(e) = self.episodes.get_mut(w) {
+                *e = 1;
+            }
+            self.observe_world(w);
+        }
+        self.first.fill(true);
+        self.done.fill(false);
+        self.valid.fill(false);
+    }
+
+    fn step(&mut self) {
+        let usvs = self.usvs;
+        self.first.fill(false);
+        for w in 0..self.worlds.len() {
+            let Some(world) = self.worlds.get_mut(w) else {
+                continue;
+            };
+            for i in 0..usvs {
+                let a = w * usvs + i;
+                let act = match self.actions.get(a * ACTION_DIM..(a + 1) * ACTION_DIM) {
+                    Some(&[a0, a1]) => [a0, a1],
+                    _ => [0.0, -1.0],
+                };
+                let (yaw_rate, surge) = self.spec.to_demands(act);
+                if let Some(d) = self.demands.get_mut(i) {
+                    *d = Demand {
+                        yaw_rate: f64::from(yaw_rate),
+                        surge: f64::from(surge),
+                    };
+                }
+                if let Some(v) = self.valid.get_mut(a) {
+                    *v = world.usvs.get(i).is_some_and(|u| u.active);
+                }
+            }
+            world.step(&self.demands);
+            for i in 0..usvs {
+                let a = w * usvs + i;
+                if let Some(r) = self.rewards.get_mut(a) {
+                    *r = world.rewards.get(i).copied().unwrap_or(0.0) as f32;
+                }
+                if let Some(d) = self.done.get_mut(a) {
+                    *d = world.just_done.get(i).copied().unwrap_or(false);
+                }
+            }
+            if world.episode_over() {
+                world.episode_results(&mut self.finished);
+                let k = self.episodes.get(w).copied().unwrap_or(0);
+                world.reset(episode_seed(self.base_seed, (self.env0 + w) as u64, k));
+                if let Some(e) = self.episodes.get_mut(w) {
+                    *e = k + 1;
+                }
+                for i in 0..usvs {
+                    if let Some(f) = self.first.get_mut(w * usvs + i) {
+                        *f = true;
+                    }
+                }
+            }
+            self.observe_world(w);
+        }
+    }
+}
+
+/// What the workers are told at each start barrier.
+struct Shared {
+    chunks: Vec<Mutex<Chunk>>,
+    start: Barrier,
+    end: Barrier,
+    stop: AtomicBool,
+}
+
+fn lock(m: &Mutex<Chunk>) -> MutexGuard<'_, Chunk> {
+    // A worker that panicked poisons its chunk; the data are still consistent enough
+    // to read, and the panic itself is reported when the worker is joined.
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Many worlds of one stage, stepped together.
+pub struct Batch {
+    shared: Arc<Shared>,
+    workers: Vec<JoinHandle<()>>,
+    /// Worlds.
+    pub n_envs: usize,
+    /// USVs per world.
+    pub usvs_per_env: usize,
+    /// Observations, `[agents, OBS_DIM]`.
+    pub obs: Vec<f32>,
+    /// Rewards of the latest step, `[agents]`.
+    pub rewards: Vec<f32>,
+    /// Whether the slot's transition in the latest step is real, `[agents]`.
+    pub valid: Vec<bool>,
+    /// Whether the slot's USV terminated in the latest step, `[agents]`.
+    pub done: Vec<bool>,
+    /// Whether `obs` starts a new episode, `[agents]`.
+    pub first: Vec<bool>,
+    /// USV-episodes completed since the last [`Batch::drain_finished`].
+    finished: Vec<UsvEpisode>,
+}
+
+impl Batch {
+    /// `n_envs` worlds of `stage` on `map`, stepped by `threads` threads (>= 1), seeded
+    /// from `seed`; every world is reset and observed.
+    pub fn new(
+        stage: &Stage,
+        map: Arc<Map>,
+        cfg: &WorldConfig,
+        spec: ActionSpec,
+        n_envs: usize,
+        threads: usize,
+        seed: u64,
+    ) -> Self {
+        let threads = threads.clamp(1, n_envs.max(1));
+        let usvs = stage.usvs;
+        let per = n_envs.div_ceil(threads);
+        let mut chunks = Vec::with_capacity(threads);
+        let mut env0 = 0;
+        while env0 < n_envs {
+            let n = per.min(n_envs - env0);
+            let agents = n * usvs;
+            let worlds = (0..n)
+                .map(|w| {
+                    World::new(
+                        stage,
+                        Arc::clone(&map),
+                        cfg.clone(),
+                        episode_seed(seed, (env0 + w) as u64, 0),
+                    )
+                })
+                .collect();
+            chunks.push(Mutex::new(Chunk {
+                worlds,
+                env0,
+                episodes: vec![1; n],
+                base_seed: seed,
+                usvs,
+                spec,
+                actions: vec![0.0; agents * ACTION_DIM],
+                obs: vec![0.0; agents * OBS_DIM],
+                rewards: vec![0.0; agents],
+                valid: vec![false; agents],
+                done: vec![false; agents],
+                first: vec![true; agents],
+                finished: Vec::with_capacity(agents * 4),
+                frame: SensorFrame::default(),
+                demands: vec![
+                    Demand {
+                        yaw_rate: 0.0,
+                        surge: 0.0
+                    };
+                    usvs
+                ],
+            }));
+            env0 += n;
+        }
+        let shared = Arc::new(Shared {
+            start: Barrier::new(chunks.len()),
+            end: Barrier::new(chunks.len()),
+            stop: AtomicBool::new(false),
+            chunks,
+        });
+        let workers = (1..shared.chunks.len())
+            .map(|c| {
+                let sh = Arc::clone(&shared);
+                std::thread::spawn(move || {
+                    loop {
+                        sh.start.wait();
+                        if sh.stop.load(Ordering::Acquire) {
+                            break;
+                        }
+                        if let Some(m) = sh.chunks.get(c) {
+                            lock(m).step();
+                        }
+                        sh.end.wait();
+                    }
+                })
+            })
+            .collect();
+        let agents = n_envs * usvs;
+        let mut b = Self {
+            shared,
+            workers,
+            n_envs,
+            usvs_per_env: usvs,
+            obs: vec![0.0; agents * OBS_DIM],
+            rewards: vec![0.0; agents],
+            valid: vec![false; agents],
+            done: vec![false; agents],
+            first: vec![true; agents],
+            finished: Vec::with_capacity(agents * 8),
+        };
+        for m in &b.shared.chunks {
+            lock(m).reset_all();
+        }
+        b.gather();
+        b
+    }
+
+    /// Agent slots.
+    pub fn n_agents(&self) -> usize {
+        self.n_envs * self.usvs_per_env
+    }
+
+    fn gather(&mut self) {
+        let mut a0 = 0;
+        for m in &self.shared.chunks {
+            let mut c = lock(m);
+            let n = c.rewards.len();
+            let range = a0..a0 + n;
+            if let Some(d) = self.obs.get_mut(a0 * OBS_DIM..(a0 + n) * OBS_DIM) {
+                d.copy_from_slice(&c.obs);
+            }
+            if let Some(d) = self.rewards.get_mut(range.clone()) {
+                d.copy_from_slice(&c.rewards);
+            }
+            if let Some(d) = self.valid.get_mut(range.clone()) {
+                d.copy_from_slice(&c.valid);
+            }
+            if let Some(d) = self.done.get_mut(range.clone()) {
+                d.copy_from_slice(&c.done);
+            }
+            if let Some(d) = self.first.get_mut(range) {
+                d.copy_from_slice(&c.first);
+            }
+            self.finished.append(&mut c.finished);
+            a0 += n;
+        }
+    }
+
+    /// Steps every world with normalised actions `[agents, ACTION_DIM]`.
+    pub fn step(&mut self, actions: &[f32]) {
+        let mut a0 = 0;
+        for m in &self.shared.chunks {
+            let mut c = lock(m);
+            let n = c.rewards.len();
+            if let Some(src) = actions.get(a0 * ACTION_DIM..(a0 + n) * ACTION_DIM) {
+                c.actions.copy_from_slice(src);
+            }
+            a0 += n;
+        }
+        self.shared.start.wait();
+        if let Some(m) = self.shared.chunks.first() {
+            lock(m).step();
+        }
+        self.shared.end.wait();
+        self.gather();
+    }
+
+    /// Takes the USV-episodes completed so far.
+    pub fn drain_finished(&mut self, out: &mut Vec<UsvEpisode>) {
+        out.append(&mut self.finished);
+    }
+
+    /// Runs `f` on every world in order (rendering, inspection).
+    pub fn for_each_world(&self, mut f: impl FnMut(&World)) {
+        for m in &self.shared.chunks {
+            let c = lock(m);
+            for w in &c.worlds {
+                f(w);
+            }
+        }
+    }
+}
+
+impl Drop for Batch {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Release);
+        if !self.workers.is_empty() {
+            self.shared.start.wait();
+        }
+        for h in self.workers.drain(..) {
+            let _ = h.join();
+        }
+    }
+}

@@ -1,0 +1,224 @@
+//! `portpilot-sim`: benchmark the simulator, render episodes, check scenario files.
+//!
+//! ```text
+//! portpilot-sim bench  --stage 3 --threads 1 [--seconds 5] [--envs 16] [--json]
+//! portpilot-sim render --stage 1b [--controller goal|random] [--seed 1] [--out ep.svg]
+//! portpilot-sim check  FILE.toml
+//! ```
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use portpilot_protocol::ActionSpec;
+use portpilot_sim::batch::Batch;
+use portpilot_sim::render;
+use portpilot_sim::stage;
+use portpilot_sim::world::WorldConfig;
+use rand::{RngExt, SeedableRng};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "portpilot-sim", about = "The portpilot port simulator")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Controller {
+    /// Steers straight for the goal at cruise speed (no avoidance).
+    Goal,
+    /// Uniform random normalised actions.
+    Random,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Vessel decision steps per second with random actions and sensing on.
+    Bench {
+        /// Stage name (1a, 1b, 2a, 2b, 3, 3-6v6, 3-12v12; 1/2/3 = 1b/2b/3).
+        #[arg(long, default_value = "3")]
+        stage: String,
+        /// Threads stepping the worlds.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Measurement time, s.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// Worlds in the batch.
+        #[arg(long, default_value_t = 16)]
+        envs: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Runs one episode and draws its trajectories over the map as SVG.
+    Render {
+        /// Stage name.
+        #[arg(long, default_value = "1b")]
+        stage: String,
+        /// Controller of the USVs.
+        #[arg(long, value_enum, default_value = "goal")]
+        controller: Controller,
+        /// Episode seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output SVG file.
+        #[arg(long, default_value = "episode.svg")]
+        out: std::path::PathBuf,
+    },
+    /// Validates a scenario file and prints what it contains.
+    Check {
+        /// Scenario TOML file.
+        file: std::path::PathBuf,
+    },
+}
+
+fn find_stage(name: &str) -> Result<&'static stage::Stage> {
+    stage::by_name(name).with_context(|| {
+        format!(
+            "unknown stage `{name}` (known: {})",
+            stage::names().join(", ")
+        )
+    })
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Bench {
+            stage,
+            threads,
+            seconds,
+            envs,
+            seed,
+            json,
+        } => bench(&stage, threads, seconds, envs, seed, json),
+        Cmd::Render {
+            stage,
+            controller,
+            seed,
+            out,
+        } => {
+            let st = find_stage(&stage)?;
+            let map = Arc::new(portpilot_sim::map::builtin(&st.map)?);
+            let cfg = WorldConfig::default();
+            let ep = render::run_episode(
+                st,
+                map,
+                &cfg,
+                seed,
+                match controller {
+                    Controller::Goal => render::Control::Goal,
+                    Controller::Random => render::Control::Random,
+                },
+            );
+            std::fs::write(&out, render::svg(&ep))
+                .with_context(|| format!("writing {}", out.display()))?;
+            eprintln!(
+                "{}: stage {} seed {seed}: {} USV(s), {} target(s), {} ticks -> {}",
+                st.map,
+                st.name,
+                ep.usv_tracks.len(),
+                ep.target_tracks.len(),
+                ep.ticks,
+                out.display()
+            );
+            Ok(())
+        }
+        Cmd::Check { file } => {
+            let sc = portpilot_sim::scenario::from_file(&file)?;
+            println!(
+                "{}: scenario `{}` on map `{}`: {} USV(s), {} target(s), max {} ticks: OK",
+                file.display(),
+                sc.name,
+                sc.map.name(),
+                sc.usvs.len(),
+                sc.targets.len(),
+                sc.max_ticks
+            );
+            Ok(())
+        }
+    }
+}
+
+fn bench(
+    stage: &str,
+    threads: usize,
+    seconds: f64,
+    envs: usize,
+    seed: u64,
+    json: bool,
+) -> Result<()> {
+    let st = find_stage(stage)?;
+    if envs == 0 || threads == 0 {
+        bail!("--envs and --threads must be at least 1");
+    }
+    let map = Arc::new(portpilot_sim::map::builtin(&st.map)?);
+    let mut batch = Batch::new(
+        st,
+        map,
+        &WorldConfig::default(),
+        ActionSpec::default(),
+        envs,
+        threads,
+        seed,
+    );
+    let n = batch.n_agents();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut actions = vec![0.0f32; n * 2];
+    let mut finished = Vec::new();
+    // Warm-up, then measure.
+    for _ in 0..20 {
+        actions
+            .iter_mut()
+            .for_each(|a| *a = rng.random_range(-1.0..1.0));
+        batch.step(&actions);
+    }
+    let t0 = Instant::now();
+    let (mut steps, mut agent_steps) = (0u64, 0u64);
+    while t0.elapsed().as_secs_f64() < seconds {
+        for _ in 0..10 {
+            actions
+                .iter_mut()
+                .for_each(|a| *a = rng.random_range(-1.0..1.0));
+            batch.step(&actions);
+            agent_steps += batch.valid.iter().filter(|&&v| v).count() as u64;
+            steps += 1;
+        }
+    }
+    let el = t0.elapsed().as_secs_f64();
+    batch.drain_finished(&mut finished);
+    let per_sec = agent_steps as f64 / el;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "stage": st.name,
+                "threads": threads,
+                "envs": envs,
+                "usvs_per_env": st.usvs,
+                "targets_per_env": st.targets,
+                "seconds": el,
+                "batch_steps": steps,
+                "vessel_steps": agent_steps,
+                "vessel_steps_per_sec": per_sec,
+                "vessel_steps_per_sec_per_thread": per_sec / threads as f64,
+                "episodes_finished": finished.len(),
+            })
+        );
+    } else {
+        println!(
+            "stage {}: {:.0} vessel decision steps/s on {threads} thread(s) ({:.0} per thread; {} envs x {} USVs; {} episodes finished)",
+            st.name,
+            per_sec,
+            per_sec / threads as f64,
+            envs,
+            st.usvs,
+            finished.len()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,151 @@
+//! The paper's composite reward, every weight in config, and the ablation variants.
+//!
+//! `r_t = r_yaw + r_dist + r_reg + r_prox`, plus terminal rewards:
+//!
+//! * `r_yaw = lambda_yaw * cos(psi - psi_d)`: heading alignment with the bearing to the goal.
+//! * `r_dist = lambda_dist * (Dist_{t-1} - Dist_t)`, `Dist` normalised by the episode's
+//!   initial goal distance, so a whole transit earns `lambda_dist` in total.
+//! * `r_reg = sum_j f_type(j)` over vessels inside the own ship's domain, the type from
+//!   the COLREG classifier (`portpilot_onboard::colreg`), each term scaled by the
+//!   intrusion depth `iota = 1 - n` (`n` the normalised domain distance, < 1 inside):
+//!   - head-on: `-w_reg * iota * (1 + wrong_side)`, `wrong_side = 1` when the other vessel
+//!     is on the own starboard side (Rule 14 wants port-to-port passing: lateral separation);
+//!   - crossing give-way: `-w_reg * iota * (1 + turning_port)`, `turning_port = 1` when the
+//!     own yaw rate turns to port (Rule 15/16 want a starboard alteration and passing astern);
+//!   - crossing stand-on: `-w_reg * iota * (1 + |r| / r_max)` (Rule 17: keep course and speed);
+//!   - overtaking / overtaken: `-w_reg * iota * (1 + ahead)`, `ahead = 1` when the other
+//!     vessel is ahead of the own beam (longitudinal clearance, Rule 13);
+//!   - parallel: `-w_reg * iota` (lateral spacing).
+//! * `r_prox = -lambda_prox * (1 - d / d_min)` for the nearest vessel at `d < d_min`.
+//! * Terminal: `+1` goal, `-1` collision or leaving navigable water, `-0.6` timeout.
+//!
+//! The paper gives the form but not the coefficients. At `lambda_yaw = 1` the per-tick
+//! alignment term would outweigh every terminal reward over a ~600-tick transit and pay
+//! a policy for loitering pointed at its goal, so the default scales it to 0.002.
+
+use serde::Deserialize;
+
+/// Which reward is used (the paper's composite and the ablations' variants).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardVariant {
+    /// All terms (the proposed method).
+    #[default]
+    Composite,
+    /// Only the regulation-aware and proximity terms and the terminals.
+    ColregsOnly,
+    /// Only heading alignment, distance progress and the terminals.
+    DistanceOnly,
+}
+
+/// Reward weights. Defaults documented per field.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// Variant (ablations).
+    pub variant: RewardVariant,
+    /// `lambda_yaw`, weight of `cos(psi - psi_d)`. Default 0.002.
+    pub lambda_yaw: f64,
+    /// `lambda_dist`, weight of the normalised distance progress. Default 1.0.
+    pub lambda_dist: f64,
+    /// `w_reg`, scale of the regulation-aware terms. Default 0.05.
+    pub w_reg: f64,
+    /// `lambda_prox`, weight of the proximity penalty. Default 0.05.
+    pub lambda_prox: f64,
+    /// `d_min`, proximity threshold, m (centre to centre). Default 10 m.
+    pub d_min: f64,
+    /// Terminal reward for reaching the goal. Default +1.
+    pub success: f64,
+    /// Terminal reward for a collision or leaving navigable water. Default -1.
+    pub collision: f64,
+    /// Terminal reward for a timeout. Default -0.6.
+    pub timeout: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            variant: RewardVariant::Composite,
+            lambda_yaw: 0.002,
+            lambda_dist: 1.0,
+            w_reg: 0.05,
+            lambda_prox: 0.05,
+            d_min: 10.0,
+            success: 1.0,
+            collision: -1.0,
+            timeout: -0.6,
+        }
+    }
+}
+
+/// The dense terms of one tick, before the variant's selection.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RewardTerms {
+    /// Heading alignment term.
+    pub yaw: f64,
+    /// Distance progress term.
+    pub dist: f64,
+    /// Regulation-aware interaction term.
+    pub reg: f64,
+    /// Proximity penalty.
+    pub prox: f64,
+    /// Terminal reward (0 when not terminal).
+    pub terminal: f64,
+}
+
+impl RewardTerms {
+    /// The tick's reward under a variant.
+    pub fn total(&self, variant: RewardVariant) -> f64 {
+        match variant {
+            RewardVariant::Composite => self.yaw + self.dist + self.reg + self.prox + self.terminal,
+            RewardVariant::ColregsOnly => self.reg + self.prox + self.terminal,
+            RewardVariant::DistanceOnly => self.yaw + self.dist + self.terminal,
+        }
+    }
+}
+
+/// `r_prox` for the nearest vessel at centre distance `d`.
+pub fn proximity(cfg: &RewardConfig, d: f64) -> f64 {
+    if d < cfg.d_min {
+        -cfg.lambda_prox * (1.0 - d / cfg.d_min)
+    } else {
+        0.0
+    }
+}
+
+/// `r_yaw` for heading `psi` and goal bearing `psi_d` (both CCW from east).
+pub fn heading(cfg: &RewardConfig, psi: f64, psi_d: f64) -> f64 {
+    cfg.lambda_yaw * (psi - psi_d).cos()
+}
+
+/// `r_dist` for normalised distances before and after the tick.
+pub fn progress(cfg: &RewardConfig, dist_before: f64, dist_after: f64) -> f64 {
+    cfg.lambda_dist * (dist_before - dist_after)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn terms_against_hand_computed_values() {
+        let c = RewardConfig::default();
+        assert!((heading(&c, 0.0, 0.0) - 0.002).abs() < 1e-12);
+        assert!((heading(&c, core::f64::consts::PI, 0.0) + 0.002).abs() < 1e-12);
+        assert!((heading(&c, 1.0, 0.0) - 0.002 * 1.0f64.cos()).abs() < 1e-12);
+        assert!((progress(&c, 0.50, 0.49) - 0.01).abs() < 1e-12);
+        assert_eq!(proximity(&c, 12.0), 0.0);
+        assert!((proximity(&c, 5.0) + 0.025).abs() < 1e-12);
+        assert!((proximity(&c, 0.0) + 0.05).abs() < 1e-12);
+        let t = RewardTerms {
+            yaw: 0.1,
+            dist: 0.2,
+            reg: -0.3,
+            prox: -0.4,
+            terminal: 1.0,
+        };
+        assert!((t.total(RewardVariant::Composite) - 0.6).abs() < 1e-12);
+        assert!((t.total(RewardVariant::ColregsOnly) - 0.3).abs() < 1e-12);
+        assert!((t.total(RewardVariant::DistanceOnly) - 1.3).abs() < 1e-12);
+    }
+}

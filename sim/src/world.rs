@@ -1,0 +1,849 @@
+//! One port episode: USVs driven by the caller's demands, scripted target ships, random
+//! buoys and disturbances; termination, the composite reward and the episode metrics.
+//!
+//! Architecture invariant: after [`World::new`] nothing here allocates — every buffer
+//! is sized for the stage at construction and reused across episodes. The caller turns
+//! the world into policy inputs only through [`World::sense`] (a `SensorFrame`) and the
+//! protocol's `observe`.
+
+use crate::disturbance::{Disturbance, DisturbanceConfig};
+use crate::map::{CollisionKind, Map};
+use crate::metrics::{EncounterRecord, UsvEpisode};
+use crate::reward::{self, RewardConfig, RewardTerms};
+use crate::stage::{EncounterMode, Stage};
+use crate::traffic::{self, Behaviour, EncounterDraw, Target};
+use crate::vessel::{self, Controller, Demand, VesselParams, VesselState};
+use portpilot_onboard::colreg::{self, Encounter, EncounterParams, VesselKinematics};
+use portpilot_onboard::domain::ShipDomain;
+use portpilot_protocol::{PHYSICS_SUBSTEPS, TICK_PERIOD_S};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+use std::sync::Arc;
+
+/// Decision tick, s.
+pub const DT: f64 = TICK_PERIOD_S as f64;
+
+/// Settings shared by every episode of a world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldConfig {
+    /// Reward weights and variant.
+    pub reward: RewardConfig,
+    /// The USVs' ship domain (reward, metrics, encounter construction).
+    pub domain: ShipDomain,
+    /// COLREG classifier thresholds.
+    pub encounter: EncounterParams,
+    /// USV dynamics.
+    pub vessel: VesselParams,
+    /// Cruise speed assumed when scripting encounters, m/s. Default 2.0.
+    pub cruise_speed: f64,
+    /// Goal acceptance radius, m. Default 10.
+    pub goal_radius: f64,
+    /// Hull radius of every vessel for collisions and radar, m. Default 1.0 (a 2 m hull).
+    pub hull_radius: f64,
+    /// Minimum distance between spawned vessels, m. Default 40.
+    pub spawn_separation: f64,
+}
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        Self {
+            reward: RewardConfig::default(),
+            domain: ShipDomain::default(),
+            encounter: EncounterParams::default(),
+            vessel: VesselParams::default(),
+            cruise_speed: 2.0,
+            goal_radius: 10.0,
+            hull_radius: 1.0,
+            spawn_separation: 40.0,
+        }
+    }
+}
+
+/// How a USV's episode ended (or that it has not).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Outcome {
+    /// Still under way.
+    #[default]
+    Running,
+    /// Reached its goal.
+    Success,
+    /// Collided with another vessel.
+    VesselCollision,
+    /// Ran onto land, a quay or a static obstacle.
+    Grounding,
+    /// Left the map's navigable water.
+    LeftWater,
+    /// Ran out of time.
+    Timeout,
+}
+
+impl Outcome {
+    /// Whether the episode counts as a collision (vessel, land or obstacle, or leaving
+    /// navigable water, as the paper's terminal -1 groups them).
+    pub fn is_collision(self) -> bool {
+        matches!(
+            self,
+            Self::VesselCollision | Self::Grounding | Self::LeftWater
+        )
+    }
+}
+
+/// One learning vessel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Usv {
+    /// Dynamic state.
+    pub state: VesselState,
+    /// Low-level controller state.
+    pub ctrl: Controller,
+    /// The latest demand applied.
+    pub demand: Demand,
+    /// Goal position, m.
+    pub goal: (f64, f64),
+    /// Start position, m.
+    pub start: (f64, f64),
+    /// Still under way (not terminated).
+    pub active: bool,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Initial goal distance, m.
+    pub dist0: f64,
+    /// Goal distance / initial goal distance, after the latest tick.
+    pub dist_norm: f64,
+    /// Ticks under way.
+    pub ticks: u32,
+    /// Sensor frame sequence.
+    pub seq: u64,
+    /// Smallest centre distance to any other vessel so far, m.
+    pub min_pass: f64,
+    /// Reward terms of the latest tick.
+    pub terms: RewardTerms,
+}
+
+/// A static buoy added to the map for one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Buoy {
+    /// Position east, m.
+    pub x: f64,
+    /// Position north, m.
+    pub y: f64,
+    /// Radius, m.
+    pub r: f64,
+}
+
+/// One port world.
+pub struct World {
+    /// The map (shared by every world of a batch).
+    pub map: Arc<Map>,
+    /// The stage.
+    pub stage: Stage,
+    /// Settings.
+    pub cfg: WorldConfig,
+    /// Learning vessels.
+    pub usvs: Vec<Usv>,
+    /// Target ships.
+    pub targets: Vec<Target>,
+    /// Buoys added this episode.
+    pub buoys: Vec<Buoy>,
+    /// Disturbances.
+    pub disturbance: Disturbance,
+    disturbance_cfg: DisturbanceConfig,
+    /// Episode clock, s.
+    pub time: f64,
+    /// Ticks this episode.
+    pub tick: u32,
+    /// Episodes started (for the fixed encounter cycle).
+    pub episode_index: u64,
+    /// Reward of each USV in the latest tick.
+    pub rewards: Vec<f64>,
+    /// Whether each USV terminated in the latest tick.
+    pub just_done: Vec<bool>,
+    /// Encounter records, `usvs x vessels` (index `i * n_vessels + j`).
+    pub encounters: Vec<Option<EncounterRecord>>,
+    rng: Pcg64,
+    pub(crate) sense_rng: Pcg64,
+    /// Every vessel as a hull (USVs then targets), refreshed after each change of state.
+    hulls: Vec<Option<Hull>>,
+    /// Unit vectors of the radar sector centres in the body frame.
+    pub(crate) sector_dirs: [(f64, f64); portpilot_protocol::RADAR_SECTORS],
+    /// Unit vectors of the boundary rays in the body frame.
+    pub(crate) boundary_dirs: [(f64, f64); portpilot_protocol::BOUNDARY_DIRS],
+}
+
+/// A vessel seen by the others: position, velocity, heading, radius.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Hull {
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub heading: f64,
+    pub r: f64,
+    pub course: f64,
+    pub speed: f64,
+}
+
+impl World {
+    /// A world for a stage on its map, with the first episode spawned from `seed`.
+    pub fn new(stage: &Stage, map: Arc<Map>, cfg: WorldConfig, seed: u64) -> Self {
+        let disturbance_cfg = DisturbanceConfig::preset(&stage.disturbance).unwrap_or_default();
+        let n_vessels = stage.usvs + stage.targets;
+        let mut w = Self {
+            map,
+            stage: stage.clone(),
+            disturbance: Disturbance::new(&disturbance_cfg, seed),
+            disturbance_cfg,
+            usvs: Vec::with_capacity(stage.usvs),
+            targets: Vec::with_capacity(stage.targets),
+            buoys: Vec::with_capacity(stage.extra_buoys),
+            time: 0.0,
+            tick: 0,
+            episode_index: 0,
+            rewards: vec![0.0; stage.usvs],
+            just_done: vec![false; stage.usvs],
+            encounters: vec![None; stage.usvs * n_vessels],
+            rng: Pcg64::seed_from_u64(seed),
+            sense_rng: Pcg64::seed_from_u64(seed ^ 0x5EED_5E45),
+            hulls: Vec::with_capacity(n_vessels),
+            sector_dirs: core::array::from_fn(|k| {
+                // Sector k is k * width clockwise from the bow.
+                let a = -(k as f64) * f64::from(portpilot_protocol::messages::RADAR_SECTOR_WIDTH);
+                (a.cos(), a.sin())
+            }),
+            boundary_dirs: core::array::from_fn(|k| {
+                let a =
+                    -(k as f64) * core::f64::consts::TAU / portpilot_protocol::BOUNDARY_DIRS as f64;
+                (a.cos(), a.sin())
+            }),
+            cfg,
+        };
+        w.reset(seed);
+        w
+    }
+
+    /// Vessels in the world (USVs then targets): the encounter table's second index.
+    pub fn n_vessels(&self) -> usize {
+        self.stage.usvs + self.stage.targets
+    }
+
+    /// Whether every USV has terminated.
+    pub fn episode_over(&self) -> bool {
+        self.usvs.iter().all(|u| !u.active)
+    }
+
+    /// Starts a new episode from `seed`.
+    pub fn reset(&mut self, seed: u64) {
+        self.rng = Pcg64::seed_from_u64(seed);
+        self.sense_rng = Pcg64::seed_from_u64(seed ^ 0x5EED_5E45);
+        self.disturbance = Disturbance::new(&self.disturbance_cfg, seed ^ 0xD157);
+        self.time = 0.0;
+        self.tick = 0;
+        self.usvs.clear();
+        self.targets.clear();
+        self.buoys.clear();
+        self.encounters.iter_mut().for_each(|e| *e = None);
+        self.rewards.iter_mut().for_each(|r| *r = 0.0);
+        self.just_done.iter_mut().for_each(|d| *d = false);
+        for _ in 0..self.stage.usvs {
+            self.spawn_usv();
+        }
+        for j in 0..self.stage.targets {
+            self.spawn_target(j);
+        }
+        for _ in 0..self.stage.extra_buoys {
+            self.spawn_buoy();
+        }
+        self.episode_index += 1;
+        self.refresh_hulls();
+    }
+
+    /// Rebuilds the hull cache from the USVs and targets.
+    fn refresh_hulls(&mut self) {
+        self.hulls.clear();
+        let (cx, cy) = self.disturbance.current();
+        for u in &self.usvs {
+            self.hulls.push(u.active.then(|| {
+                let (vx, vy) = u.state.velocity_world();
+                Hull::new(
+                    u.state.x,
+                    u.state.y,
+                    vx + cx,
+                    vy + cy,
+                    u.state.psi,
+                    self.cfg.hull_radius,
+                )
+            }));
+        }
+        for t in &self.targets {
+            self.hulls.push(t.active.then(|| {
+                let (vx, vy) = t.velocity();
+                Hull::new(t.x, t.y, vx, vy, t.course, t.radius)
+            }));
+        }
+    }
+
+    fn far_from_vessels(&self, x: f64, y: f64, sep: f64) -> bool {
+        self.usvs
+            .iter()
+            .all(|u| (u.start.0 - x).hypot(u.start.1 - y) >= sep)
+            && self.targets.iter().all(|t| (t.x - x).hypot(t.y - y) >= sep)
+    }
+
+    fn spawn_usv(&mut self) {
+        let map = Arc::clone(&self.map);
+        let routes = map.routes();
+        let [lo, hi] = self.stage.route_m;
+        let mut best: Option<((f64, f64), (f64, f64))> = None;
+        for attempt in 0..200 {
+            let Some(route) = routes.get(self.rng.random_range(0..routes.len().max(1))) else {
+                break;
+            };
+            // Routes are usable in both directions.
+            let (a, b) = if self.rng.random::<bool>() {
+                (&route.start, &route.goal)
+            } else {
+                (&route.goal, &route.start)
+            };
+            let (Some(za), Some(zb)) = (map.zone(a), map.zone(b)) else {
+                continue;
+            };
+            let (Some(s), Some(g)) = (
+                map.sample_in_zone(za, &mut self.rng, 8.0, 20),
+                map.sample_in_zone(zb, &mut self.rng, 8.0, 20),
+            ) else {
+                continue;
+            };
+            let len = (g.0 - s.0).hypot(g.1 - s.1);
+            let separated = self.far_from_vessels(s.0, s.1, self.cfg.spawn_separation)
+                && self
+                    .usvs
+                    .iter()
+                    .all(|u| (u.goal.0 - g.0).hypot(u.goal.1 - g.1) >= 2.0 * self.cfg.goal_radius);
+            if !separated {
+                continue;
+            }
+            if (lo..=hi).contains(&len) || attempt > 150 {
+                best = Some((s, g));
+                break;
+            }
+            best.get_or_insert((s, g));
+        }
+        let Some((s, g)) = best else { return };
+        let bearing = (g.1 - s.1).atan2(g.0 - s.0);
+        let psi = traffic::wrap_pi(bearing + self.rng.random_range(-0.25..0.25));
+        let state = VesselState {
+            x: s.0,
+            y: s.1,
+            psi,
+            u: self.cfg.cruise_speed,
+            ..VesselState::default()
+        };
+        let dist0 = (g.0 - s.0).hypot(g.1 - s.1).max(1.0);
+        self.usvs.push(Usv {
+            state,
+            ctrl: Controller::default(),
+            demand: Demand {
+                yaw_rate: 0.0,
+                surge: self.cfg.cruise_speed,
+            },
+            goal: g,
+            start: s,
+            active: true,
+            outcome: Outcome::Running,
+            dist0,
+            dist_norm: 1.0,
+            ticks: 0,
+            seq: 0,
+            min_pass: f64::INFINITY,
+            terms: RewardTerms::default(),
+        });
+    }
+
+    fn pick_behaviour(&mut self) -> Behaviour {
+        let [a, b, c] = self.stage.behaviours;
+        let u = self.rng.random_range(0.0..(a + b + c).max(1e-9));
+        if u < a {
+            Behaviour::KeepCourse
+        } else if u < a + b {
+            Behaviour::Colreg
+        } else {
+            Behaviour::Erratic
+        }
+    }
+
+    fn pick_encounter(&mut self, j: usize) -> Encounter {
+        match self.stage.encounters {
+            EncounterMode::None => Encounter::None,
+            EncounterMode::Fixed => {
+                let k = (self.episode_index as usize + j) % traffic::SCRIPTED.len();
+                traffic::SCRIPTED
+                    .get(k)
+                    .copied()
+                    .unwrap_or(Encounter::HeadOn)
+            }
+            EncounterMode::Random => {
+                let k = self.rng.random_range(0..traffic::SCRIPTED.len());
+                traffic::SCRIPTED
+                    .get(k)
+                    .copied()
+                    .unwrap_or(Encounter::HeadOn)
+            }
+            EncounterMode::Mixed => {
+                let k = self.rng.random_range(0..traffic::SCRIPTED_MIXED.len());
+                traffic::SCRIPTED_MIXED
+                    .get(k)
+                    .copied()
+                    .unwrap_or(Encounter::HeadOn)
+            }
+        }
+    }
+
+    /// Whether the straight path from `a` to `b` stays in navigable water with `clear` m.
+    fn path_clear(&self, a: (f64, f64), b: (f64, f64), clear: f64) -> bool {
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let n = (len / 8.0).ceil().max(1.0) as usize;
+        (0..=n).all(|k| {
+            let f = k as f64 / n as f64;
+            let (x, y) = (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
+            self.map.is_navigable(x, y) && self.map.clearance(x, y, clear) >= clear
+        })
+    }
+
+    fn spawn_target(&mut self, j: usize) {
+        if self.usvs.is_empty() {
+            return;
+        }
+        let k = j % self.usvs.len();
+        let Some(usv) = self.usvs.get(k).copied() else {
+            return;
+        };
+        let mut kind = self.pick_encounter(j);
+        if kind == Encounter::None {
+            return;
+        }
+        let behaviour = self.pick_behaviour();
+        let cruise = self.cfg.cruise_speed;
+        let theta = (usv.goal.1 - usv.start.1).atan2(usv.goal.0 - usv.start.0);
+        let route_time = usv.dist0 / cruise;
+        let leg = traffic::Leg {
+            x: usv.start.0,
+            y: usv.start.1,
+            course: theta,
+            speed: cruise,
+        };
+        let half_width = f64::from(self.cfg.domain.port.min(self.cfg.domain.starboard));
+        for attempt in 0..90 {
+            // In narrow waters a type may not fit this route: random and mixed traffic
+            // draws another type after 30 failed placements.
+            if attempt > 0 && attempt % 30 == 0 && self.stage.encounters != EncounterMode::Fixed {
+                kind = self.pick_encounter(j);
+            }
+            let (t_lo, t_hi) = traffic::conflict_time_range(kind);
+            let d = EncounterDraw {
+                time: self.rng.random(),
+                angle: self.rng.random(),
+                speed: self.rng.random(),
+                miss: self.rng.random(),
+            };
+            let t_max = t_hi.min(0.8 * route_time);
+            let t_c = if t_max <= t_lo {
+                t_max
+            } else {
+                t_lo + (t_max - t_lo) * d.time
+            };
+            let miss = (d.miss - 0.5) * 0.6 * half_width;
+            let (tx, ty, course, speed) = traffic::encounter_geometry(kind, &leg, t_c, &d, miss);
+            let meet = (
+                tx + speed * t_c * course.cos(),
+                ty + speed * t_c * course.sin(),
+            );
+            let beyond = (
+                meet.0 + speed * 30.0 * course.cos(),
+                meet.1 + speed * 30.0 * course.sin(),
+            );
+            if !self.far_from_vessels(tx, ty, self.cfg.spawn_separation)
+                || !self.path_clear((tx, ty), meet, 4.0)
+                || !self.path_clear(meet, beyond, 2.0)
+            {
+                continue;
+            }
+            let mut t = Target::new(tx, ty, course, speed, behaviour, self.cfg.hull_radius);
+            t.scripted = Some((kind, k));
+            t.erratic_timer = self.rng.random_range(15.0..40.0);
+            self.targets.push(t);
+            return;
+        }
+    }
+
+    fn spawn_buoy(&mut self) {
+        let b = self.map.extent();
+        for _ in 0..50 {
+            let x = self.rng.random_range(b.min_x..b.max_x);
+            let y = self.rng.random_range(b.min_y..b.max_y);
+            if !self.map.is_navigable(x, y) || self.map.clearance(x, y, 6.0) < 6.0 {
+                continue;
+            }
+            let far = self.usvs.iter().all(|u| {
+                (u.start.0 - x).hypot(u.start.1 - y) > 30.0
+                    && (u.goal.0 - x).hypot(u.goal.1 - y) > 30.0
+            }) && self.targets.iter().all(|t| (t.x - x).hypot(t.y - y) > 30.0);
+            if far {
+                self.buoys.push(Buoy { x, y, r: 1.0 });
+                return;
+            }
+        }
+    }
+
+    /// Every vessel as a hull: USVs (active or not, by index) then targets.
+    pub(crate) fn hull(&self, v: usize) -> Option<Hull> {
+        self.hulls.get(v).copied().flatten()
+    }
+
+    /// Number of hull slots (`usvs.len() + targets.len()`).
+    pub(crate) fn n_hulls(&self) -> usize {
+        self.usvs.len() + self.targets.len()
+    }
+
+    /// Advances one decision tick with one demand per USV (inactive USVs' are ignored).
+    pub fn step(&mut self, demands: &[Demand]) {
+        let dt_sub = DT / f64::from(PHYSICS_SUBSTEPS);
+        // Positions before the tick, for swept collision checks.
+        let mut before = [(0.0f64, 0.0f64); crate::MAX_VESSELS];
+        for (v, slot) in before.iter_mut().enumerate().take(self.n_hulls()) {
+            if let Some(h) = self.hull(v) {
+                *slot = (h.x, h.y);
+            }
+        }
+        // The disturbance advances first; forces are then evaluated inside the tick
+        // (gusts interpolated across it).
+        let t0 = self.disturbance.time();
+        self.disturbance.advance(DT);
+        for (i, u) in self.usvs.iter_mut().enumerate() {
+            if !u.active {
+                continue;
+            }
+            u.demand = demands.get(i).copied().unwrap_or(Demand {
+                yaw_rate: 0.0,
+                surge: 0.0,
+            });
+            for s in 0..PHYSICS_SUBSTEPS {
+                let t = t0 + f64::from(s) * dt_sub;
+                let env = self.disturbance.forces(t, &u.state, &self.cfg.vessel);
+                vessel::step(
+                    &self.cfg.vessel,
+                    &mut u.ctrl,
+                    &mut u.state,
+                    u.demand,
+                    &env,
+                    dt_sub,
+                );
+            }
+        }
+        self.step_targets();
+        self.time += DT;
+        self.tick += 1;
+        self.refresh_hulls();
+        self.terminate_and_reward(&before);
+        self.update_encounters();
+        self.refresh_hulls();
+    }
+
+    fn step_targets(&mut self) {
+        let n_usv = self.usvs.len();
+        for j in 0..self.targets.len() {
+            let Some(t) = self.targets.get(j).copied() else {
+                continue;
+            };
+            if !t.active {
+                continue;
+            }
+            let mut t = t;
+            match t.behaviour {
+                Behaviour::KeepCourse => {}
+                Behaviour::Colreg => t.giving_way = self.target_gives_way(&t, n_usv + j),
+                Behaviour::Erratic => {
+                    t.erratic_timer -= DT;
+                    if t.erratic_timer <= 0.0 {
+                        t.base_course =
+                            traffic::wrap_pi(t.base_course + self.rng.random_range(-0.7..0.7));
+                        t.base_speed =
+                            (t.base_speed * self.rng.random_range(0.6..1.3)).clamp(0.3, 3.0);
+                        t.erratic_timer = self.rng.random_range(15.0..40.0);
+                    }
+                }
+            }
+            t.advance(DT);
+            // Targets leave the world at the map edge or before running aground: they are
+            // scripted traffic, not learners.
+            if !self.map.is_navigable(t.x, t.y) || self.map.clearance(t.x, t.y, 3.0) < 3.0 {
+                t.active = false;
+            }
+            if let Some(slot) = self.targets.get_mut(j) {
+                *slot = t;
+            }
+        }
+    }
+
+    /// Whether a COLREG-following target is the give-way vessel to any vessel at risk.
+    fn target_gives_way(&self, t: &Target, self_index: usize) -> bool {
+        let me = VesselKinematics {
+            x: t.x as f32,
+            y: t.y as f32,
+            course: t.course as f32,
+            speed: t.speed as f32,
+        };
+        (0..self.n_hulls())
+            .filter(|&v| v != self_index)
+            .filter_map(|v| self.hull(v))
+            .any(|h| {
+                let other = kinematics(&h);
+                matches!(
+                    colreg::classify(&me, &other, &self.cfg.encounter),
+                    Encounter::HeadOn | Encounter::CrossingGiveWay | Encounter::Overtaking
+                )
+            })
+    }
+
+    fn terminate_and_reward(&mut self, before: &[(f64, f64); crate::MAX_VESSELS]) {
+        let cfg = self.cfg.reward;
+        for i in 0..self.usvs.len() {
+            if let Some(d) = self.just_done.get_mut(i) {
+                *d = false;
+            }
+            if let Some(r) = self.rewards.get_mut(i) {
+                *r = 0.0;
+            }
+            let Some(u) = self.usvs.get(i).copied() else {
+                continue;
+            };
+            if !u.active {
+                continue;
+            }
+            let (x, y) = (u.state.x, u.state.y);
+            let p0 = before.get(i).copied().unwrap_or((x, y));
+            // Nearest vessel and swept collision over the tick.
+            let mut nearest = f64::INFINITY;
+            let mut collided = false;
+            for v in 0..self.n_hulls() {
+                if v == i {
+                    continue;
+                }
+                let Some(h) = self.hull(v) else { continue };
+                let q0 = before.get(v).copied().unwrap_or((h.x, h.y));
+                let d_end = dist(h.x - x, h.y - y);
+                let d_min = swept_min_distance(p0, (x, y), q0, (h.x, h.y));
+                nearest = nearest.min(d_end);
+                if d_min < self.cfg.hull_radius + h.r {
+                    collided = true;
+                }
+            }
+            let buoy_hit = self
+                .buoys
+                .iter()
+                .any(|b| dist(b.x - x, b.y - y) < b.r + self.cfg.hull_radius);
+            let outcome = if collided {
+                Outcome::VesselCollision
+            } else if buoy_hit {
+                Outcome::Grounding
+            } else if let Some(kind) = self.map.collides(x, y, self.cfg.hull_radius) {
+                match kind {
+                    CollisionKind::OutOfBounds => Outcome::LeftWater,
+                    CollisionKind::Land | CollisionKind::Obstacle => Outcome::Grounding,
+                }
+            } else if dist(u.goal.0 - x, u.goal.1 - y) < self.cfg.goal_radius {
+                Outcome::Success
+            } else if u.ticks + 1 >= self.stage.max_ticks {
+                Outcome::Timeout
+            } else {
+                Outcome::Running
+            };
+            let dist_norm = dist(u.goal.0 - x, u.goal.1 - y) / u.dist0;
+            let psi_d = (u.goal.1 - y).atan2(u.goal.0 - x);
+            let terms = RewardTerms {
+                yaw: reward::heading(&cfg, u.state.psi, psi_d),
+                dist: reward::progress(&cfg, u.dist_norm, dist_norm),
+                reg: self.regulation_term(i),
+                prox: reward::proximity(&cfg, nearest),
+                terminal: match outcome {
+                    Outcome::Running => 0.0,
+                    Outcome::Success => cfg.success,
+                    Outcome::Timeout => cfg.timeout,
+                    _ => cfg.collision,
+                },
+            };
+            let r = terms.total(cfg.variant);
+            if let Some(slot) = self.rewards.get_mut(i) {
+                *slot = r;
+            }
+            if let Some(u) = self.usvs.get_mut(i) {
+                u.terms = terms;
+                u.dist_norm = dist_norm;
+                u.ticks += 1;
+                u.min_pass = u.min_pass.min(nearest);
+                if outcome != Outcome::Running {
+                    u.active = false;
+                    u.outcome = outcome;
+                    if let Some(d) = self.just_done.get_mut(i) {
+                        *d = true;
+                    }
+                }
+            }
+        }
+    }
+
+    /// `r_reg` of USV `i` (see the reward module).
+    fn regulation_term(&self, i: usize) -> f64 {
+        let Some(u) = self.usvs.get(i) else {
+            return 0.0;
+        };
+        let s = &u.state;
+        let dom = &self.cfg.domain;
+        let w = self.cfg.reward.w_reg;
+        let own = VesselKinematics {
+            x: s.x as f32,
+            y: s.y as f32,
+            course: s.psi as f32,
+            speed: s.speed() as f32,
+        };
+        let mut total = 0.0;
+        for v in 0..self.n_hulls() {
+            if v == i {
+                continue;
+            }
+            let Some(h) = self.hull(v) else { continue };
+            let (bx, by) = portpilot_protocol::frame::world_to_body(
+                (h.x - s.x) as f32,
+                (h.y - s.y) as f32,
+                s.psi as f32,
+            );
+            let n = dom.normalized_distance(bx, by);
+            if n >= 1.0 {
+                continue;
+            }
+            let iota = f64::from(1.0 - n);
+            let kind = colreg::classify_geometry(&own, &kinematics(&h), &self.cfg.encounter);
+            let factor = match kind {
+                Encounter::HeadOn => 1.0 + if by < 0.0 { 1.0 } else { 0.0 },
+                Encounter::CrossingGiveWay => 1.0 + if s.r > 0.02 { 1.0 } else { 0.0 },
+                Encounter::CrossingStandOn => 1.0 + (s.r.abs() / 0.35).min(1.0),
+                Encounter::Overtaking | Encounter::OvertakenBy => {
+                    1.0 + if bx > 0.0 { 1.0 } else { 0.0 }
+                }
+                Encounter::Parallel | Encounter::None => 1.0,
+            };
+            total -= w * iota * factor;
+        }
+        total
+    }
+
+    fn update_encounters(&mut self) {
+        let n_vessels = self.n_vessels();
+        for i in 0..self.usvs.len() {
+            let Some(u) = self.usvs.get(i).copied() else {
+                continue;
+            };
+            // Records keep updating on the tick the USV terminates, then freeze.
+            if !u.active && !self.just_done.get(i).copied().unwrap_or(false) {
+                continue;
+            }
+            let s = &u.state;
+            let own = VesselKinematics {
+                x: s.x as f32,
+                y: s.y as f32,
+                course: s.psi as f32,
+                speed: s.speed() as f32,
+            };
+            for v in 0..self.n_hulls() {
+                if v == i {
+                    continue;
+                }
+                let Some(h) = self.hull(v) else { continue };
+                let idx = i * n_vessels + v;
+                let other = kinematics(&h);
+                let Some(slot) = self.encounters.get_mut(idx) else {
+                    continue;
+                };
+                match slot {
+                    None => {
+                        let kind = colreg::classify(&own, &other, &self.cfg.encounter);
+                        if kind != Encounter::None {
+                            *slot = Some(EncounterRecord::start(kind, self.tick, s, &h_state(&h)));
+                        }
+                    }
+                    Some(rec) => rec.update(s, &h_state(&h)),
+                }
+            }
+        }
+    }
+
+    /// The episode records of every USV (call when the episode is over).
+    pub fn episode_results(&self, out: &mut Vec<UsvEpisode>) {
+        let n_vessels = self.n_vessels();
+        for (i, u) in self.usvs.iter().enumerate() {
+            let recs = self
+                .encounters
+                .iter()
+                .skip(i * n_vessels)
+                .take(n_vessels)
+                .flatten()
+                .copied();
+            out.push(UsvEpisode::from_records(u, recs, &self.cfg));
+        }
+    }
+}
+
+/// A hull's state in the form the encounter records use.
+pub(crate) fn h_state(h: &Hull) -> crate::metrics::OtherState {
+    crate::metrics::OtherState {
+        x: h.x,
+        y: h.y,
+        heading: h.heading,
+        vx: h.vx,
+        vy: h.vy,
+    }
+}
+
+fn kinematics(h: &Hull) -> VesselKinematics {
+    VesselKinematics {
+        x: h.x as f32,
+        y: h.y as f32,
+        course: h.course as f32,
+        speed: h.speed as f32,
+    }
+}
+
+impl Hull {
+    fn new(x: f64, y: f64, vx: f64, vy: f64, heading: f64, r: f64) -> Self {
+        let speed = dist(vx, vy);
+        let course = if speed > 0.05 { vy.atan2(vx) } else { heading };
+        Self {
+            x,
+            y,
+            vx,
+            vy,
+            heading,
+            r,
+            course,
+            speed,
+        }
+    }
+}
+
+/// Euclidean norm (faster than `hypot`, and exact enough for metres).
+#[inline(always)]
+pub(crate) fn dist(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// Smallest distance between two points moving linearly over the same interval.
+pub fn swept_min_distance(p0: (f64, f64), p1: (f64, f64), q0: (f64, f64), q1: (f64, f64)) -> f64 {
+    let (dx0, dy0) = (q0.0 - p0.0, q0.1 - p0.1);
+    let (dx1, dy1) = (q1.0 - p1.0, q1.1 - p1.1);
+    let (ex, ey) = (dx1 - dx0, dy1 - dy0);
+    let ee = ex * ex + ey * ey;
+    let s = if ee > 1e-12 {
+        (-(dx0 * ex + dy0 * ey) / ee).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    dist(dx0 + s * ex, dy0 + s * ey)
+}

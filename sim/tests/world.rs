@@ -1,0 +1,334 @@
+//! World-level tests at the simulator's boundary: spawning on every stage, scripted
+//! encounters are real conflicts, determinism (one and two threads), sensing against
+//! the world, termination.
+
+use portpilot_onboard::colreg::{Encounter, cpa};
+use portpilot_protocol::messages::{MAX_TRACKS, RADAR_MAX_RANGE_M};
+use portpilot_protocol::{ActionSpec, OBS_DIM, SensorFrame, observe};
+use portpilot_sim::batch::Batch;
+use portpilot_sim::map;
+use portpilot_sim::render::goal_seeking;
+use portpilot_sim::stage;
+use portpilot_sim::vessel::Demand;
+use portpilot_sim::world::{Outcome, World, WorldConfig};
+use std::sync::Arc;
+
+fn world(stage_name: &str, seed: u64) -> World {
+    let st = stage::by_name(stage_name).unwrap();
+    let m = Arc::new(map::builtin(&st.map).unwrap());
+    World::new(st, m, WorldConfig::default(), seed)
+}
+
+#[test]
+fn every_stage_spawns_every_vessel_in_clear_water_without_overlaps() {
+    for st in stage::all() {
+        let m = Arc::new(map::builtin(&st.map).unwrap());
+        let mut w = World::new(st, Arc::clone(&m), WorldConfig::default(), 1);
+        let mut targets_spawned = 0;
+        for seed in 0..40 {
+            w.reset(seed);
+            assert_eq!(w.usvs.len(), st.usvs, "stage {} seed {seed}", st.name);
+            targets_spawned += w.targets.len();
+            let mut pts: Vec<(f64, f64)> = w.usvs.iter().map(|u| (u.state.x, u.state.y)).collect();
+            pts.extend(w.targets.iter().map(|t| (t.x, t.y)));
+            for (a, p) in pts.iter().enumerate() {
+                assert!(
+                    m.is_navigable(p.0, p.1),
+                    "stage {} seed {seed}: vessel {a} on land",
+                    st.name
+                );
+                assert!(
+                    m.clearance(p.0, p.1, 3.0) >= 3.0,
+                    "stage {} seed {seed}: vessel {a} too close to land",
+                    st.name
+                );
+                for q in pts.iter().skip(a + 1) {
+                    let d = (p.0 - q.0).hypot(p.1 - q.1);
+                    assert!(
+                        d >= 39.0,
+                        "stage {} seed {seed}: vessels {d:.1} m apart",
+                        st.name
+                    );
+                }
+            }
+            for u in &w.usvs {
+                assert!(m.is_navigable(u.goal.0, u.goal.1));
+                assert!(
+                    u.dist0 > 100.0,
+                    "stage {}: route only {:.0} m",
+                    st.name,
+                    u.dist0
+                );
+            }
+            for b in &w.buoys {
+                assert!(m.is_navigable(b.x, b.y));
+            }
+        }
+        // Scripted traffic is placed nearly always.
+        let wanted = st.targets * 40;
+        assert!(
+            targets_spawned as f64 >= 0.9 * wanted as f64,
+            "stage {}: {targets_spawned} of {wanted} targets placed",
+            st.name
+        );
+    }
+}
+
+#[test]
+fn every_scripted_encounter_is_a_real_conflict() {
+    let cfg = WorldConfig::default();
+    let mut counts = [0usize; 7];
+    for name in ["1b", "2a", "2b", "3"] {
+        let mut w = world(name, 0);
+        for seed in 0..150 {
+            w.reset(seed);
+            for t in &w.targets {
+                let (kind, k) = t.scripted.unwrap();
+                counts[kind.index()] += 1;
+                let u = &w.usvs[k];
+                // Had the USV kept its initial route course at cruise speed:
+                let theta = (u.goal.1 - u.start.1).atan2(u.goal.0 - u.start.0);
+                let (uvx, uvy) = (
+                    cfg.cruise_speed * theta.cos(),
+                    cfg.cruise_speed * theta.sin(),
+                );
+                let (tvx, tvy) = t.velocity();
+                let c = cpa(
+                    (t.x - u.start.0) as f32,
+                    (t.y - u.start.1) as f32,
+                    (tvx - uvx) as f32,
+                    (tvy - uvy) as f32,
+                );
+                assert!(
+                    c.tcpa_s > 0.0,
+                    "stage {name} seed {seed} {kind:?}: CPA in the past"
+                );
+                // Position of the target relative to the USV at the CPA, in the USV's frame.
+                let (rx, ry) = (
+                    (t.x - u.start.0) + (tvx - uvx) * f64::from(c.tcpa_s),
+                    (t.y - u.start.1) + (tvy - uvy) * f64::from(c.tcpa_s),
+                );
+                let (bx, by) =
+                    portpilot_protocol::frame::world_to_body(rx as f32, ry as f32, theta as f32);
+                let n = cfg.domain.normalized_distance(bx, by);
+                assert!(
+                    n < 1.0,
+                    "stage {name} seed {seed} {kind:?}: CPA outside the domain (n = {n:.2})"
+                );
+                // Target speeds comparable to the USV's.
+                assert!((0.5..=3.0).contains(&t.speed), "{kind:?} speed {}", t.speed);
+            }
+        }
+    }
+    for kind in [
+        Encounter::HeadOn,
+        Encounter::CrossingGiveWay,
+        Encounter::CrossingStandOn,
+        Encounter::Overtaking,
+        Encounter::Parallel,
+        Encounter::OvertakenBy,
+    ] {
+        assert!(
+            counts[kind.index()] >= 20,
+            "{kind:?}: only {} scripted",
+            counts[kind.index()]
+        );
+    }
+}
+
+fn run_episode_trace(name: &str, seed: u64) -> Vec<u64> {
+    let mut w = world(name, seed);
+    let mut trace = Vec::new();
+    let mut demands = vec![
+        Demand {
+            yaw_rate: 0.0,
+            surge: 0.0
+        };
+        w.usvs.len()
+    ];
+    let mut frame = SensorFrame::default();
+    let mut obs = [0.0; OBS_DIM];
+    while !w.episode_over() {
+        for (d, u) in demands.iter_mut().zip(&w.usvs) {
+            *d = goal_seeking(u, 2.0);
+        }
+        w.step(&demands);
+        for i in 0..w.usvs.len() {
+            if w.usvs[i].active {
+                w.sense(i, &mut frame);
+                observe(&frame, &mut obs);
+                trace.extend(obs.iter().map(|v| u64::from(v.to_bits())));
+            }
+            trace.push(w.rewards[i].to_bits());
+            trace.push(w.usvs[i].state.x.to_bits());
+        }
+    }
+    trace
+}
+
+#[test]
+fn same_seed_gives_bit_identical_episodes() {
+    for name in ["1b", "3"] {
+        let a = run_episode_trace(name, 7);
+        let b = run_episode_trace(name, 7);
+        assert!(a.len() > 1000);
+        assert!(a == b, "stage {name}: same seed diverged");
+        let c = run_episode_trace(name, 8);
+        assert!(
+            a != c,
+            "stage {name}: different seeds gave the same episode"
+        );
+    }
+}
+
+#[test]
+fn batch_results_do_not_depend_on_the_thread_count() {
+    let st = stage::by_name("2b").unwrap();
+    let m = Arc::new(map::builtin(&st.map).unwrap());
+    let cfg = WorldConfig::default();
+    let mut runs = Vec::new();
+    for threads in [1, 2] {
+        let mut b = Batch::new(
+            st,
+            Arc::clone(&m),
+            &cfg,
+            ActionSpec::default(),
+            6,
+            threads,
+            42,
+        );
+        let n = b.n_agents();
+        let mut trace: Vec<u32> = b.obs.iter().map(|v| v.to_bits()).collect();
+        let mut finished = Vec::new();
+        for k in 0..1100u32 {
+            let actions: Vec<f32> = (0..n * 2)
+                .map(|i| (((i as u32 * 7919 + k * 104_729) % 2000) as f32 / 1000.0) - 1.0)
+                .collect();
+            b.step(&actions);
+            trace.extend(b.obs.iter().map(|v| v.to_bits()));
+            trace.extend(b.rewards.iter().map(|v| v.to_bits()));
+            trace.extend(b.done.iter().map(|&d| u32::from(d)));
+        }
+        b.drain_finished(&mut finished);
+        runs.push((trace, finished.len()));
+    }
+    assert!(runs[0].1 > 0, "episodes finished");
+    assert!(runs[0] == runs[1], "1 and 2 threads differ");
+}
+
+#[test]
+fn goal_seeking_reaches_open_water_goals() {
+    // With no traffic, steering straight at the goal arrives: routes are sailable and
+    // the dynamics, controller and termination work together.
+    let mut w = world("1a", 0);
+    let mut ok = 0;
+    for seed in 0..30 {
+        w.reset(seed);
+        while !w.episode_over() {
+            let d = [goal_seeking(&w.usvs[0], 2.0)];
+            w.step(&d);
+        }
+        if w.usvs[0].outcome == Outcome::Success {
+            ok += 1;
+            let u = &w.usvs[0];
+            // About route length / cruise speed, plus a turn.
+            assert!(
+                f64::from(u.ticks) * 0.5 < u.dist0 / 2.0 * 1.6 + 60.0,
+                "{} ticks for {:.0} m",
+                u.ticks,
+                u.dist0
+            );
+        }
+    }
+    assert!(ok >= 25, "goal seeking succeeded {ok}/30 in open water");
+}
+
+#[test]
+fn driving_at_a_head_on_target_collides_and_the_reward_says_so() {
+    // Stage 1b cycles encounter types; the first episode is head-on (index 1 -> crossing?)
+    let mut w = world("1b", 3);
+    let mut collided = 0;
+    let mut rewards_at_collision = Vec::new();
+    for seed in 0..60 {
+        w.reset(seed);
+        while !w.episode_over() {
+            // Cruise on the initial route course: the scripted conflict plays out.
+            let u = &w.usvs[0];
+            let theta = (u.goal.1 - u.start.1).atan2(u.goal.0 - u.start.0);
+            let err = portpilot_sim::traffic::wrap_pi(theta - u.state.psi);
+            w.step(&[Demand {
+                yaw_rate: (0.8 * err).clamp(-0.35, 0.35),
+                surge: 2.0,
+            }]);
+        }
+        if w.usvs[0].outcome == Outcome::VesselCollision {
+            collided += 1;
+            rewards_at_collision.push(w.rewards[0]);
+        }
+    }
+    // The miss distance at the scripted conflict is within +-0.3 of the domain's half
+    // width, i.e. up to ~2.4 m: a good share of blind runs hit the target.
+    assert!(collided >= 5, "only {collided}/60 blind runs collided");
+    assert!(
+        rewards_at_collision.iter().all(|&r| r < -0.9),
+        "{rewards_at_collision:?}"
+    );
+}
+
+#[test]
+fn sensing_sees_targets_as_tracks_and_radar_returns() {
+    let mut w = world("3", 11);
+    let mut frame = SensorFrame::default();
+    let mut seen_track = false;
+    let mut seen_land = false;
+    for _ in 0..200 {
+        let demands: Vec<Demand> = w.usvs.iter().map(|u| goal_seeking(u, 2.0)).collect();
+        w.step(&demands);
+        for i in 0..w.usvs.len() {
+            if !w.usvs[i].active {
+                continue;
+            }
+            w.sense(i, &mut frame);
+            frame_is_valid(&frame);
+            let u = w.usvs[i];
+            for t in frame.tracks.iter().filter(|t| t.valid) {
+                seen_track = true;
+                let d = t.dx.hypot(t.dy);
+                assert!(d <= RADAR_MAX_RANGE_M + 5.0);
+                // The track points at some vessel within noise.
+                let hit = w
+                    .targets
+                    .iter()
+                    .map(|v| (v.x, v.y))
+                    .chain(
+                        w.usvs
+                            .iter()
+                            .filter(|o| o.active)
+                            .map(|o| (o.state.x, o.state.y)),
+                    )
+                    .any(|(x, y)| {
+                        ((x - u.state.x) as f32 - t.dx).hypot((y - u.state.y) as f32 - t.dy) < 6.0
+                    });
+                assert!(hit, "track at ({}, {}) matches no vessel", t.dx, t.dy);
+            }
+            // Tracks sorted nearest first.
+            let ds: Vec<f32> = frame
+                .tracks
+                .iter()
+                .filter(|t| t.valid)
+                .map(|t| t.dx.hypot(t.dy))
+                .collect();
+            assert!(ds.windows(2).all(|p| p[0] <= p[1] + 4.0), "{ds:?}");
+            assert!(ds.len() <= MAX_TRACKS);
+            if frame.radar.iter().any(|&r| r < RADAR_MAX_RANGE_M) {
+                seen_land = true;
+            }
+        }
+    }
+    assert!(seen_track && seen_land);
+}
+
+fn frame_is_valid(f: &SensorFrame) {
+    f.validate()
+        .unwrap_or_else(|e| panic!("simulator produced an invalid frame: {e:?}"));
+}

@@ -10,6 +10,7 @@ use crate::disturbance::{Disturbance, DisturbanceConfig};
 use crate::map::{CollisionKind, Map};
 use crate::metrics::{EncounterRecord, UsvEpisode};
 use crate::reward::{self, RewardConfig, RewardTerms};
+use crate::scenario::Scenario;
 use crate::stage::{EncounterMode, Stage};
 use crate::traffic::{self, Behaviour, EncounterDraw, Target};
 use crate::vessel::{self, Controller, Demand, VesselParams, VesselState};
@@ -119,6 +120,30 @@ pub struct Usv {
     pub terms: RewardTerms,
 }
 
+impl Usv {
+    /// A USV under way at `state`, bound from `start` to `goal`.
+    pub fn new(state: VesselState, start: (f64, f64), goal: (f64, f64), cruise: f64) -> Self {
+        Self {
+            state,
+            ctrl: Controller::default(),
+            demand: Demand {
+                yaw_rate: 0.0,
+                surge: cruise,
+            },
+            goal,
+            start,
+            active: true,
+            outcome: Outcome::Running,
+            dist0: dist(goal.0 - start.0, goal.1 - start.1).max(1.0),
+            dist_norm: 1.0,
+            ticks: 0,
+            seq: 0,
+            min_pass: f64::INFINITY,
+            terms: RewardTerms::default(),
+        }
+    }
+}
+
 /// A static buoy added to the map for one episode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Buoy {
@@ -134,8 +159,10 @@ pub struct Buoy {
 pub struct World {
     /// The map (shared by every world of a batch).
     pub map: Arc<Map>,
-    /// The stage.
+    /// The stage (for a scenario: its vessel counts, timeout and no random traffic).
     pub stage: Stage,
+    /// The scenario whose vessels every episode places exactly, if any.
+    pub scenario: Option<Arc<Scenario>>,
     /// Settings.
     pub cfg: WorldConfig,
     /// Learning vessels.
@@ -190,6 +217,7 @@ impl World {
         let mut w = Self {
             map,
             stage: stage.clone(),
+            scenario: None,
             disturbance: Disturbance::new(&disturbance_cfg, seed),
             disturbance_cfg,
             usvs: Vec::with_capacity(stage.usvs),
@@ -220,6 +248,30 @@ impl World {
         w
     }
 
+    /// A world whose every episode places the scenario's vessels exactly; the seed
+    /// drives only the disturbances, sensor noise and erratic targets.
+    pub fn from_scenario(sc: Arc<Scenario>, cfg: WorldConfig, seed: u64) -> Self {
+        let stage = Stage {
+            name: format!("scenario:{}", sc.name),
+            map: sc.map.name().to_string(),
+            usvs: sc.usvs.len(),
+            targets: sc.targets.len(),
+            encounters: EncounterMode::None,
+            behaviours: [1.0, 0.0, 0.0],
+            disturbance: "calm".to_string(),
+            extra_buoys: 0,
+            max_ticks: sc.max_ticks,
+            route_m: [0.0, f64::INFINITY],
+            sensor_noise: [0.0, 0.0, 0.0],
+            eval_only: true,
+        };
+        let mut w = Self::new(&stage, Arc::clone(&sc.map), cfg, seed);
+        w.disturbance_cfg = sc.disturbance;
+        w.scenario = Some(sc);
+        w.reset(seed);
+        w
+    }
+
     /// Vessels in the world (USVs then targets): the encounter table's second index.
     pub fn n_vessels(&self) -> usize {
         self.stage.usvs + self.stage.targets
@@ -243,6 +295,12 @@ impl World {
         self.encounters.iter_mut().for_each(|e| *e = None);
         self.rewards.iter_mut().for_each(|r| *r = 0.0);
         self.just_done.iter_mut().for_each(|d| *d = false);
+        if let Some(sc) = self.scenario.clone() {
+            self.place_scenario(&sc);
+            self.episode_index += 1;
+            self.refresh_hulls();
+            return;
+        }
         for _ in 0..self.stage.usvs {
             self.spawn_usv();
         }
@@ -337,25 +395,37 @@ impl World {
             u: self.cfg.cruise_speed,
             ..VesselState::default()
         };
-        let dist0 = (g.0 - s.0).hypot(g.1 - s.1).max(1.0);
-        self.usvs.push(Usv {
-            state,
-            ctrl: Controller::default(),
-            demand: Demand {
-                yaw_rate: 0.0,
-                surge: self.cfg.cruise_speed,
-            },
-            goal: g,
-            start: s,
-            active: true,
-            outcome: Outcome::Running,
-            dist0,
-            dist_norm: 1.0,
-            ticks: 0,
-            seq: 0,
-            min_pass: f64::INFINITY,
-            terms: RewardTerms::default(),
-        });
+        self.usvs.push(Usv::new(state, s, g, self.cfg.cruise_speed));
+    }
+
+    fn place_scenario(&mut self, sc: &Scenario) {
+        for u in &sc.usvs {
+            let state = VesselState {
+                x: u.start.0,
+                y: u.start.1,
+                psi: u.heading,
+                u: self.cfg.cruise_speed,
+                ..VesselState::default()
+            };
+            self.usvs
+                .push(Usv::new(state, u.start, u.goal, self.cfg.cruise_speed));
+        }
+        for t in &sc.targets {
+            let mut tg = Target::new(
+                t.start.0,
+                t.start.1,
+                t.course,
+                t.speed,
+                t.behaviour,
+                t.radius,
+            );
+            for (slot, &wp) in tg.waypoints.iter_mut().zip(&t.waypoints) {
+                *slot = wp;
+            }
+            tg.n_waypoints = t.waypoints.len().min(traffic::MAX_WAYPOINTS);
+            tg.erratic_timer = self.rng.random_range(15.0..40.0);
+            self.targets.push(tg);
+        }
     }
 
     fn pick_behaviour(&mut self) -> Behaviour {

@@ -332,3 +332,142 @@ fn frame_is_valid(f: &SensorFrame) {
     f.validate()
         .unwrap_or_else(|e| panic!("simulator produced an invalid frame: {e:?}"));
 }
+
+const BASIN: &str = r#"
+name = "sensing-fixture"
+max_ticks = 50
+[map]
+name = "test basin"
+origin = { lat_deg = 51.95, lon_deg = 4.05 }
+[map.bounds]
+points = [[-300, -300], [300, -300], [300, 300], [-300, 300]]
+[[map.land]]
+name = "quay east"
+points = [[40, -20], [80, -20], [80, 20], [40, 20]]
+[[map.land]]
+name = "wall south"
+points = [[-300, -300], [300, -300], [300, -150], [-300, -150]]
+[[usv]]
+start = [0.0, 0.0]
+heading_deg = 0.0
+goal = [0.0, 250.0]
+[[target]]
+start = [0.0, 50.0]
+speed = 1.0
+course_deg = 180.0
+[[target]]
+start = [120.0, 0.0]
+speed = 1.0
+course_deg = 0.0
+"#;
+
+#[test]
+fn radar_tracks_and_boundary_against_known_geometry() {
+    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(BASIN).unwrap());
+    let mut w = World::from_scenario(sc, WorldConfig::default(), 1);
+    let mut f = SensorFrame::default();
+    w.sense(0, &mut f);
+    // Own ship heading north at the origin.
+    assert!((f.own.psi - core::f32::consts::FRAC_PI_2).abs() < 1e-6);
+    // Target 50 m dead ahead: track exact, radar sector 0 at its near edge (radius 1 m).
+    let t = f.tracks[0];
+    assert!(
+        t.valid && t.dx.abs() < 1e-4 && (t.dy - 50.0).abs() < 1e-4,
+        "{t:?}"
+    );
+    assert!(
+        (t.dvy - (-1.0 - 2.0)).abs() < 1e-3,
+        "closing at 3 m/s: {t:?}"
+    );
+    assert!(
+        (f.radar[0] - 49.0).abs() < 1e-3,
+        "radar ahead {}",
+        f.radar[0]
+    );
+    // The target 120 m east is hidden behind the quay (land occludes tracks).
+    assert!(!f.tracks[1].valid, "{:?}", f.tracks[1]);
+    // Quay face 40 m to starboard: sector 9 (090 relative) and boundary ray 2.
+    assert!(
+        (f.radar[9] - 40.0).abs() < 1e-3,
+        "radar starboard {}",
+        f.radar[9]
+    );
+    assert!(
+        (f.boundary[2] - 40.0).abs() < 1e-3,
+        "boundary starboard {}",
+        f.boundary[2]
+    );
+    // Southern wall 150 m astern: radar sees it, the 100 m boundary ray does not.
+    assert!(
+        (f.radar[18] - 150.0).abs() < 1e-3,
+        "radar astern {}",
+        f.radar[18]
+    );
+    assert_eq!(f.boundary[4], 100.0);
+    // Port side open to the 300 m map edge: beyond radar range.
+    assert_eq!(f.radar[27], RADAR_MAX_RANGE_M);
+    // And the observation of it is finite.
+    let mut o = [0.0; OBS_DIM];
+    observe(&f, &mut o);
+    assert!(o.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn scenario_episodes_replay_their_vessels_exactly() {
+    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(BASIN).unwrap());
+    let mut w = World::from_scenario(Arc::clone(&sc), WorldConfig::default(), 5);
+    for seed in [1, 2] {
+        w.reset(seed);
+        assert_eq!((w.usvs[0].state.x, w.usvs[0].state.y), (0.0, 0.0));
+        assert_eq!((w.targets[0].x, w.targets[0].y), (0.0, 50.0));
+        assert_eq!(w.stage.max_ticks, 50);
+    }
+    // Holding still against a head-on target 50 m away ends in a collision.
+    while !w.episode_over() {
+        w.step(&[Demand {
+            yaw_rate: 0.0,
+            surge: 2.0,
+        }]);
+    }
+    assert_eq!(w.usvs[0].outcome, Outcome::VesselCollision);
+    let mut eps = Vec::new();
+    w.episode_results(&mut eps);
+    assert_eq!(eps.len(), 1);
+    assert!(eps[0].min_pass_m.unwrap() < 2.0);
+    assert_eq!(eps[0].encounters[Encounter::HeadOn.index()], 1);
+    assert_eq!(eps[0].compliant[Encounter::HeadOn.index()], 0);
+}
+
+#[test]
+fn a_starboard_turn_in_a_head_on_encounter_complies_with_rule_14() {
+    let src = BASIN
+        .replace("start = [0.0, 50.0]", "start = [0.0, 180.0]")
+        .replace("max_ticks = 50", "max_ticks = 400");
+    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(&src).unwrap());
+    let mut w = World::from_scenario(sc, WorldConfig::default(), 1);
+    let psi0 = w.usvs[0].state.psi;
+    while !w.episode_over() {
+        let u = &w.usvs[0];
+        let t = &w.targets[0];
+        let d = (t.x - u.state.x).hypot(t.y - u.state.y);
+        // Alter 35 deg to starboard once the target is within 120 m and not yet past.
+        let passed = t.y < u.state.y;
+        let demand = if d < 120.0 && !passed {
+            let err = portpilot_sim::traffic::wrap_pi(psi0 - 35f64.to_radians() - u.state.psi);
+            Demand {
+                yaw_rate: (0.8 * err).clamp(-0.35, 0.35),
+                surge: 2.0,
+            }
+        } else {
+            goal_seeking(u, 2.0)
+        };
+        w.step(&[demand]);
+    }
+    let mut eps = Vec::new();
+    w.episode_results(&mut eps);
+    let e = eps[0];
+    assert_eq!(e.outcome, Outcome::Success);
+    assert_eq!(e.encounters[Encounter::HeadOn.index()], 1, "{e:?}");
+    assert_eq!(e.compliant[Encounter::HeadOn.index()], 1, "{e:?}");
+    assert!(e.min_pass_m.unwrap() > 8.0, "{e:?}");
+}

@@ -17,6 +17,7 @@
 
 use crate::map::Map;
 use crate::metrics::UsvEpisode;
+use crate::scenario::Scenario;
 use crate::stage::Stage;
 use crate::vessel::Demand;
 use crate::world::{World, WorldConfig};
@@ -128,8 +129,13 @@ impl Chunk {
                 }
             }
             if world.episode_over() {
-                world.episode_results(&mut self.finished);
                 let k = self.episodes.get(w).copied().unwrap_or(0);
+                let from = self.finished.len();
+                world.episode_results(&mut self.finished);
+                for e in self.finished.iter_mut().skip(from) {
+                    e.env = self.env0 + w;
+                    e.episode = k - 1;
+                }
                 world.reset(episode_seed(self.base_seed, (self.env0 + w) as u64, k));
                 if let Some(e) = self.episodes.get_mut(w) {
                     *e = k + 1;
@@ -193,8 +199,36 @@ impl Batch {
         threads: usize,
         seed: u64,
     ) -> Self {
+        Self::with_worlds(stage.usvs, spec, n_envs, threads, seed, |s| {
+            World::new(stage, Arc::clone(&map), cfg.clone(), s)
+        })
+    }
+
+    /// `n_envs` worlds of a scenario (every episode places its vessels exactly).
+    pub fn from_scenario(
+        sc: Arc<Scenario>,
+        cfg: &WorldConfig,
+        spec: ActionSpec,
+        n_envs: usize,
+        threads: usize,
+        seed: u64,
+    ) -> Self {
+        let usvs = sc.usvs.len();
+        Self::with_worlds(usvs, spec, n_envs, threads, seed, |s| {
+            World::from_scenario(Arc::clone(&sc), cfg.clone(), s)
+        })
+    }
+
+    /// `n_envs` worlds made by `make(seed)`, each with `usvs` USVs.
+    pub fn with_worlds(
+        usvs: usize,
+        spec: ActionSpec,
+        n_envs: usize,
+        threads: usize,
+        seed: u64,
+        mut make: impl FnMut(u64) -> World,
+    ) -> Self {
         let threads = threads.clamp(1, n_envs.max(1));
-        let usvs = stage.usvs;
         let per = n_envs.div_ceil(threads);
         let mut chunks = Vec::with_capacity(threads);
         let mut env0 = 0;
@@ -202,14 +236,7 @@ impl Batch {
             let n = per.min(n_envs - env0);
             let agents = n * usvs;
             let worlds = (0..n)
-                .map(|w| {
-                    World::new(
-                        stage,
-                        Arc::clone(&map),
-                        cfg.clone(),
-                        episode_seed(seed, (env0 + w) as u64, 0),
-                    )
-                })
+                .map(|w| make(episode_seed(seed, (env0 + w) as u64, 0)))
                 .collect();
             chunks.push(Mutex::new(Chunk {
                 worlds,
@@ -326,6 +353,19 @@ impl Batch {
             lock(m).step();
         }
         self.shared.end.wait();
+        self.gather();
+    }
+
+    /// Restarts every world on a new base seed (episode seeds derive from it as at
+    /// construction); drops unfinished episodes and the finished-episode queue.
+    pub fn reseed(&mut self, seed: u64) {
+        for m in &self.shared.chunks {
+            let mut c = lock(m);
+            c.base_seed = seed;
+            c.finished.clear();
+            c.reset_all();
+        }
+        self.finished.clear();
         self.gather();
     }
 

@@ -178,6 +178,7 @@ fn bench(
         batch.step(&actions);
     }
     let t0 = Instant::now();
+    let cpu0 = process_cpu_seconds();
     let (mut steps, mut agent_steps) = (0u64, 0u64);
     while t0.elapsed().as_secs_f64() < seconds {
         for _ in 0..10 {
@@ -190,8 +191,11 @@ fn bench(
         }
     }
     let el = t0.elapsed().as_secs_f64();
+    let cpu = process_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
     batch.drain_finished(&mut finished);
     let per_sec = agent_steps as f64 / el;
+    // Per CPU-second: what one fully available core does, whatever else the machine runs.
+    let per_cpu_sec = cpu.filter(|&c| c > 0.0).map(|c| agent_steps as f64 / c);
     if json {
         println!(
             "{}",
@@ -206,19 +210,35 @@ fn bench(
                 "vessel_steps": agent_steps,
                 "vessel_steps_per_sec": per_sec,
                 "vessel_steps_per_sec_per_thread": per_sec / threads as f64,
+                "cpu_seconds": cpu,
+                "vessel_steps_per_cpu_second": per_cpu_sec,
                 "episodes_finished": finished.len(),
             })
         );
     } else {
         println!(
-            "stage {}: {:.0} vessel decision steps/s on {threads} thread(s) ({:.0} per thread; {} envs x {} USVs; {} episodes finished)",
+            "stage {}: {:.0} vessel decision steps/s on {threads} thread(s) ({:.0} per thread, {:.0} per CPU-second; {} envs x {} USVs; {} episodes finished)",
             st.name,
             per_sec,
             per_sec / threads as f64,
+            per_cpu_sec.unwrap_or(f64::NAN),
             envs,
             st.usvs,
             finished.len()
         );
     }
     Ok(())
+}
+
+/// CPU time (user + system) of this process, s, from `/proc/self/stat`; `None` where
+/// that is not available.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let mut it = rest.split_whitespace().skip(11);
+    let utime: f64 = it.next()?.parse().ok()?;
+    let stime: f64 = it.next()?.parse().ok()?;
+    // Linux reports them in clock ticks of USER_HZ, 100 on every mainstream build.
+    Some((utime + stime) / 100.0)
 }

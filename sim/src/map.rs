@@ -52,7 +52,7 @@ use grid::{Grid, L_ALL, L_BOUNDARY, L_OBSTACLES};
 /// 16 m: a 200 m radar ray crosses ~13-25 cells, a typical cell holds 0-4 edges, and
 /// the whole grid of a 2 x 1.5 km port is ~12 000 cells (a few hundred kB). Long empty
 /// stretches are skipped in blocks, so smaller cells mostly cost memory.
-pub const GRID_CELL_M: f64 = 16.0;
+pub const GRID_CELL_M: f64 = 96.0;
 
 /// Names accepted by [`builtin`] (each file stem is accepted too).
 pub const BUILTIN_NAMES: [&str; 3] = ["los_angeles", "singapore", "rotterdam"];
@@ -393,13 +393,13 @@ impl Map {
         max_range: f64,
         layers: Layers,
     ) -> f64 {
-        let layer = match layers.0 {
-            1 => L_BOUNDARY,
-            2 => L_OBSTACLES,
-            3 => L_ALL,
-            _ => return max_range,
-        };
-        self.grid.raycast(ox, oy, dir_x, dir_y, max_range, layer)
+        let g = &self.grid;
+        match layers.0 {
+            1 => g.raycast::<L_BOUNDARY>(ox, oy, dir_x, dir_y, max_range),
+            2 => g.raycast::<L_OBSTACLES>(ox, oy, dir_x, dir_y, max_range),
+            3 => g.raycast::<L_ALL>(ox, oy, dir_x, dir_y, max_range),
+            _ => max_range,
+        }
     }
 
     /// Whether the point is navigable water: inside the bounds, outside every land

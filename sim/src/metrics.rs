@@ -163,6 +163,10 @@ pub struct UsvEpisode {
     pub encounters: [u32; 7],
     /// Compliant encounters per type.
     pub compliant: [u32; 7],
+    /// Index of the world in its batch (set by the batch; 0 for a lone world).
+    pub env: usize,
+    /// Index of the episode within its world's sequence (set by the batch).
+    pub episode: u64,
 }
 
 impl UsvEpisode {
@@ -178,6 +182,8 @@ impl UsvEpisode {
             min_pass_m: (u.min_pass <= f64::from(RADAR_MAX_RANGE_M)).then_some(u.min_pass),
             encounters: [0; 7],
             compliant: [0; 7],
+            env: 0,
+            episode: 0,
         };
         for r in recs {
             let k = encounter_index(r.kind);

@@ -23,10 +23,10 @@
 //! alignment term would outweigh every terminal reward over a ~600-tick transit and pay
 //! a policy for loitering pointed at its goal, so the default scales it to 0.002.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Which reward is used (the paper's composite and the ablations' variants).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardVariant {
     /// All terms (the proposed method).
@@ -39,7 +39,7 @@ pub enum RewardVariant {
 }
 
 /// Reward weights. Defaults documented per field.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
     /// Variant (ablations).

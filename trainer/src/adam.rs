@@ -64,7 +64,11 @@ impl Adam {
     ///
     /// If the two moment vectors differ in length.
     pub fn from_state(config: AdamConfig, state: AdamState) -> Self {
-        assert_eq!(state.m.len(), state.v.len(), "Adam moments differ in length");
+        assert_eq!(
+            state.m.len(),
+            state.v.len(),
+            "Adam moments differ in length"
+        );
         Self { config, state }
     }
 
@@ -77,7 +81,11 @@ impl Adam {
     /// If `params`, `grads` and the state differ in length.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32], lr: f32) {
         let st = &mut self.state;
-        assert_eq!(params.len(), st.m.len(), "params do not match the Adam state");
+        assert_eq!(
+            params.len(),
+            st.m.len(),
+            "params do not match the Adam state"
+        );
         assert_eq!(grads.len(), st.m.len(), "grads do not match the Adam state");
         st.step += 1;
         let AdamConfig { beta1, beta2, eps } = self.config;

@@ -4,4 +4,10 @@
 //! arena; [`adam`] the optimiser and gradient clipping over that arena.
 
 pub mod adam;
+pub mod checkpoint;
+pub mod config;
+pub mod curriculum;
+pub mod eval;
 pub mod net;
+pub mod ppo;
+pub mod train;

@@ -32,10 +32,37 @@
 //! layers and both heads, and in the backward every weight gradient
 //! (`d_W = d_Z^T . X`) and every input gradient. Only `W_hh h` (one `[B, H] x [H, G]`
 //! product per step, and its transpose in the backward) runs sequentially over `T`.
-//! Products are `faer` matmuls with `Par::Seq`; the two cores are used by splitting the
-//! `B` sequences across threads ([`ShardedNet`]), each shard with its own [`Cache`] and
-//! gradient buffer, summed afterwards.
+//! Products are `faer` matmuls with `Par::Seq`.
+//!
+//! # Threads
+//!
+//! Both cores are used by splitting the `B` sequences of a minibatch across threads
+//! ([`ShardedNet`]): sequences are independent, so each shard runs the whole
+//! forward/backward (including its own recurrence) on its slots with its own [`Cache`]
+//! and gradient arena, and the gradients are summed. Splitting inside a product
+//! (`faer`'s `Par::rayon`, not enabled) could not parallelise the sequential
+//! `[B, H] x [H, G]` steps, which are too small to split profitably (DESIGN §4).
+//! Measured (`tests/bench.rs`, B = 64, T = 16, E = H = F1 = F2 = 128, 1.06 GFLOP of
+//! products per forward+backward; x86-64 baseline build, as the workspace compiles):
+//!
+//! | forward + backward | 1 thread | 2 threads |
+//! |---|---|---|
+//! | both cores idle | 19.5 ms (54 GFLOP/s) | 11.0 ms (96 GFLOP/s), 1.76x |
+//! | other core busy (a test running) | 19.5 ms | 20.9 ms, 0.93x |
+//!
+//! So two shards pay when the update has the machine to itself (PPO alternates
+//! collection and update) and cost ~7 % when something else holds the other core; the
+//! thread count is the caller's choice. The rollout step ([`StepWorkspace::step`]) stays
+//! single-threaded: 0.69 ms for B = 64 slots (10.7 us per slot), 15 us for B = 1.
+//!
+//! Element-wise work (~1 M `tanh`/`sigmoid` per minibatch forward) is a large share of
+//! the forward because the workspace builds for the x86-64 baseline (SSE2, no FMA):
+//! `faer` dispatches its products to AVX-512 at run time, our loops cannot. Built with
+//! `-C target-cpu=native` the same benchmark gives forward 4.2 ms (11.5 ms baseline),
+//! forward + backward 11.2 ms on 1 thread and 6.2 ms on 2, a rollout step of B = 64 in
+//! 0.26 ms.
 
+mod act;
 mod arena;
 pub mod gaussian;
 mod lstm;

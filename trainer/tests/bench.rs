@@ -7,7 +7,9 @@
 
 use portpilot_protocol::policy::Architecture;
 use portpilot_protocol::{ACTION_DIM, OBS_DIM};
-use portpilot_trainer::net::{Cache, Params, Sequences, ShardedNet, StepWorkspace, backward, forward};
+use portpilot_trainer::net::{
+    Cache, Params, Sequences, ShardedNet, StepWorkspace, backward, forward,
+};
 use std::time::Instant;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -16,13 +18,19 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn inputs(t: usize, b: usize, i0: usize, h: usize) -> (Vec<f32>, Vec<bool>, Vec<f32>, Vec<f32>) {
-    let obs = (0..t * b * i0).map(|k| ((k * 7919) % 2003) as f32 / 1001.5 - 1.0).collect();
+    let obs = (0..t * b * i0)
+        .map(|k| ((k * 7919) % 2003) as f32 / 1001.5 - 1.0)
+        .collect();
     let mut first = vec![false; t * b];
     for (k, f) in first.iter_mut().enumerate() {
         *f = k % 37 == 5;
     }
-    let h0 = (0..b * h).map(|k| ((k * 31) % 17) as f32 / 17.0 - 0.5).collect();
-    let c0 = (0..b * h).map(|k| ((k * 13) % 23) as f32 / 23.0 - 0.5).collect();
+    let h0 = (0..b * h)
+        .map(|k| ((k * 31) % 17) as f32 / 17.0 - 0.5)
+        .collect();
+    let c0 = (0..b * h)
+        .map(|k| ((k * 13) % 23) as f32 / 23.0 - 0.5)
+        .collect();
     (obs, first, h0, c0)
 }
 
@@ -35,14 +43,28 @@ fn bench_forward_backward_and_step() {
     let (t, b) = (16, 64);
     let n = t * b;
     let (obs, first, h0, c0) = inputs(t, b, d.i0, d.h);
-    let seq = Sequences { t, b, obs: &obs, first: &first, h0: &h0, c0: &c0 };
+    let seq = Sequences {
+        t,
+        b,
+        obs: &obs,
+        first: &first,
+        h0: &h0,
+        c0: &c0,
+    };
     let d_mean: Vec<f32> = (0..n * d.a).map(|k| (k % 5) as f32 * 0.1 - 0.2).collect();
     let d_value: Vec<f32> = (0..n).map(|k| (k % 3) as f32 * 0.1 - 0.1).collect();
     let d_log_std = vec![0.01f32; d.a];
     let (ff, bf) = (d.forward_flops(n), d.backward_flops(n));
     let reps = 40;
-    println!("minibatch B = {b} x T = {t} (N = {n} rows), I0 = {}, E = H = F = 128", d.i0);
-    println!("  matmul work: forward {:.3} GFLOP, backward {:.3} GFLOP", ff / 1e9, bf / 1e9);
+    println!(
+        "minibatch B = {b} x T = {t} (N = {n} rows), I0 = {}, E = H = F = 128",
+        d.i0
+    );
+    println!(
+        "  matmul work: forward {:.3} GFLOP, backward {:.3} GFLOP",
+        ff / 1e9,
+        bf / 1e9
+    );
 
     // Single-threaded.
     let mut cache = Cache::new(d);
@@ -62,7 +84,12 @@ fn bench_forward_backward_and_step() {
     let (mf, mb) = (median(tf), median(tb));
     println!(
         "  1 thread : forward {:6.2} ms ({:5.1} GFLOP/s), backward {:6.2} ms ({:5.1} GFLOP/s), total {:6.2} ms ({:5.1} GFLOP/s)",
-        mf * 1e3, ff / mf / 1e9, mb * 1e3, bf / mb / 1e9, (mf + mb) * 1e3, (ff + bf) / (mf + mb) / 1e9
+        mf * 1e3,
+        ff / mf / 1e9,
+        mb * 1e3,
+        bf / mb / 1e9,
+        (mf + mb) * 1e3,
+        (ff + bf) / (mf + mb) / 1e9
     );
 
     // Two threads, sequences split.
@@ -82,7 +109,12 @@ fn bench_forward_backward_and_step() {
     let (sf, sb) = (median(tf), median(tb));
     println!(
         "  2 threads: forward {:6.2} ms ({:5.1} GFLOP/s), backward {:6.2} ms ({:5.1} GFLOP/s), total {:6.2} ms ({:5.1} GFLOP/s), speed-up {:.2}x",
-        sf * 1e3, ff / sf / 1e9, sb * 1e3, bf / sb / 1e9, (sf + sb) * 1e3, (ff + bf) / (sf + sb) / 1e9,
+        sf * 1e3,
+        ff / sf / 1e9,
+        sb * 1e3,
+        bf / sb / 1e9,
+        (sf + sb) * 1e3,
+        (ff + bf) / (sf + sb) / 1e9,
         (mf + mb) / (sf + sb)
     );
 
@@ -103,7 +135,9 @@ fn bench_forward_backward_and_step() {
         let f = d.forward_flops(b);
         println!(
             "  step B = {b:2}: {:7.1} us ({:5.1} GFLOP/s, {:.2} us per slot)",
-            ms * 1e6, f / ms / 1e9, ms * 1e6 / b as f64
+            ms * 1e6,
+            f / ms / 1e9,
+            ms * 1e6 / b as f64
         );
     }
 }

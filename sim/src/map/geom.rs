@@ -290,15 +290,13 @@ impl Seg {
 /// for ranging: the adjacent edges of the polygon report it).
 #[inline(always)]
 pub(crate) fn ray_segment(ox: f64, oy: f64, dx: f64, dy: f64, s: &Seg) -> f64 {
-    let denom = dx * s.ey - dy * s.ex;
-    if denom == 0.0 {
-        return f64::INFINITY;
-    }
-    let inv = 1.0 / denom;
+    // Branch-free: a parallel ray divides by zero, and the infinities or NaNs that
+    // follow fail the range test.
+    let inv = 1.0 / (dx * s.ey - dy * s.ex);
     let (wx, wy) = (s.ax - ox, s.ay - oy);
     let t = (wx * s.ey - wy * s.ex) * inv;
     let u = (wx * dy - wy * dx) * inv;
-    if t >= 0.0 && (0.0..=1.0).contains(&u) {
+    if t >= 0.0 && u >= 0.0 && u <= 1.0 {
         t
     } else {
         f64::INFINITY
@@ -311,18 +309,16 @@ pub(crate) fn ray_segment(ox: f64, oy: f64, dx: f64, dy: f64, s: &Seg) -> f64 {
 pub(crate) fn ray_circle(ox: f64, oy: f64, dx: f64, dy: f64, c: &Circle) -> f64 {
     let (wx, wy) = (ox - c.x, oy - c.y);
     let cc = wx * wx + wy * wy - c.radius * c.radius;
-    if cc <= 0.0 {
-        return 0.0;
-    }
     let b = wx * dx + wy * dy;
-    if b >= 0.0 {
-        return f64::INFINITY;
-    }
     let disc = b * b - cc;
-    if disc < 0.0 {
-        return f64::INFINITY;
+    let t = -b - disc.max(0.0).sqrt();
+    if cc <= 0.0 {
+        0.0
+    } else if b < 0.0 && disc >= 0.0 {
+        t
+    } else {
+        f64::INFINITY
     }
-    -b - disc.sqrt()
 }
 
 /// Whether the closed segment `a-b` meets the axis-aligned box (exact separating-axis

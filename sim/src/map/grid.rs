@@ -4,10 +4,11 @@
 //! Layout (`N = nx * ny` cells of `cs` metres, row-major, `c = iy * nx + ix`):
 //!
 //! ```text
-//! cells[N]   CellSpan: ranges into `segs` (bounds | land | obstacle edges) and `discs`
-//! segs[..]   per-cell copies of every edge meeting the cell (closed, padded by EPS)
-//! discs[..]  per-cell copies of every obstacle circle meeting the cell
-//! skip[N]    per layer: Chebyshev distance (cells) to the nearest non-empty cell, <= 255
+//! cells[N]   Cell: where its primitives start in `prims` and the offsets of its
+//!            bounds | land | obstacle edges | obstacle discs runs
+//! skip[3][N] per layer: Chebyshev distance (cells) to the nearest non-empty cell, <= 255
+//! prims[..]  per-cell copies of every edge and disc meeting the cell (closed, padded
+//!            by EPS); a disc is stored as (x, y, radius, radius²)
 //! refs[N]    a reference point inside the cell and its coverage counts
 //! homes      each obstacle circle / polygon listed once, in the cell of its centre
 //! ```
@@ -38,27 +39,52 @@ pub(crate) const L_OBSTACLES: usize = 1;
 /// Layer index: everything.
 pub(crate) const L_ALL: usize = 2;
 
-/// Where one cell's primitives are: `segs[bounds..land]` bounds edges,
-/// `segs[land..obst]` land edges, `segs[obst..seg_end]` obstacle edges,
-/// `discs[circ..circ_end]` obstacle circles.
+/// One cell: its primitives are `prims[base..base + end]`, in runs
+/// `[0, land)` bounds edges, `[land, obst)` land edges, `[obst, disc)` obstacle edges,
+/// `[disc, end)` obstacle discs.
 #[derive(Debug, Clone, Copy, Default)]
-struct CellSpan {
-    bounds: u32,
+struct Cell {
+    base: u32,
     land: u32,
     obst: u32,
-    seg_end: u32,
-    circ: u32,
-    circ_end: u32,
+    disc: u32,
+    end: u32,
 }
 
-impl CellSpan {
+impl Cell {
+    /// Edge range of a layer, absolute indices into `prims`.
     #[inline]
-    fn segs(&self, layer: usize) -> (usize, usize) {
+    fn edges(&self, layer: usize) -> (usize, usize) {
+        let b = self.base as usize;
         match layer {
-            L_BOUNDARY => (self.bounds as usize, self.obst as usize),
-            L_OBSTACLES => (self.obst as usize, self.seg_end as usize),
-            _ => (self.bounds as usize, self.seg_end as usize),
+            L_BOUNDARY => (b, b + self.obst as usize),
+            L_OBSTACLES => (b + self.obst as usize, b + self.disc as usize),
+            _ => (b, b + self.disc as usize),
         }
+    }
+
+    /// Disc range, absolute indices into `prims`.
+    #[inline]
+    fn discs(&self) -> (usize, usize) {
+        let b = self.base as usize;
+        (b + self.disc as usize, b + self.end as usize)
+    }
+
+    /// Run `[from, to)` of offsets as absolute indices.
+    #[inline]
+    fn run(&self, from: u32, to: u32) -> (usize, usize) {
+        let b = self.base as usize;
+        (b + from as usize, b + to as usize)
+    }
+}
+
+/// A disc stored in `prims`.
+#[inline(always)]
+fn disc_of(p: &Seg) -> Circle {
+    Circle {
+        x: p.ax,
+        y: p.ay,
+        radius: p.ex,
     }
 }
 
@@ -110,10 +136,12 @@ pub(crate) struct Grid {
     inv_cs: f64,
     nx: usize,
     ny: usize,
-    cells: Vec<CellSpan>,
-    segs: Vec<Seg>,
-    discs: Vec<Circle>,
-    skip: Vec<[u8; 4]>,
+    cells: Vec<Cell>,
+    /// Per layer index, per cell: Chebyshev distance in cells to the nearest cell with a
+    /// primitive of that layer (0: this cell has one), capped at 255. One byte per
+    /// cell keeps a layer's table in L1 for the ray walks.
+    skip: [Vec<u8>; 3],
+    prims: Vec<Seg>,
     refs: Vec<RefPoint>,
     circles: Vec<Circle>,
     polys: Vec<Polygon>,
@@ -164,10 +192,9 @@ impl Grid {
             inv_cs: 1.0 / cs,
             nx,
             ny,
-            cells: vec![CellSpan::default(); n],
-            segs: Vec::new(),
-            discs: Vec::new(),
-            skip: vec![[0; 4]; n],
+            cells: vec![Cell::default(); n],
+            skip: [vec![0; n], vec![0; n], vec![0; n]],
+            prims: Vec::new(),
             refs: vec![RefPoint::default(); n],
             circles: circles.to_vec(),
             polys: polys.to_vec(),
@@ -202,31 +229,6 @@ impl Grid {
             });
         }
         reg.sort_unstable();
-        let mut it = reg.iter().peekable();
-        for c in 0..n {
-            let span = &mut g.cells[c];
-            for (class, field) in [
-                (Class::Bounds, 0usize),
-                (Class::Land, 1),
-                (Class::Obstacle, 2),
-            ] {
-                let at = g.segs.len() as u32;
-                match field {
-                    0 => span.bounds = at,
-                    1 => span.land = at,
-                    _ => span.obst = at,
-                }
-                while let Some(&&(rc, rclass, k)) = it.peek() {
-                    if rc != c || rclass != class {
-                        break;
-                    }
-                    g.segs.push(edges[k].1);
-                    it.next();
-                }
-            }
-            span.seg_end = g.segs.len() as u32;
-        }
-
         let mut creg: Vec<(usize, usize)> = Vec::new();
         for (k, ci) in circles.iter().enumerate() {
             let bb = Aabb::EMPTY
@@ -239,17 +241,48 @@ impl Grid {
             });
         }
         creg.sort_unstable();
-        let mut it = creg.iter().peekable();
+        let mut it = reg.iter().peekable();
+        let mut cit = creg.iter().peekable();
         for c in 0..n {
-            g.cells[c].circ = g.discs.len() as u32;
-            while let Some(&&(rc, k)) = it.peek() {
+            let base = g.prims.len();
+            let mut offs = [0usize; 3];
+            for (slot, class) in [Class::Bounds, Class::Land, Class::Obstacle]
+                .into_iter()
+                .enumerate()
+            {
+                if slot > 0 {
+                    offs[slot - 1] = g.prims.len() - base;
+                }
+                while let Some(&&(rc, rclass, k)) = it.peek() {
+                    if rc != c || rclass != class {
+                        break;
+                    }
+                    g.prims.push(edges[k].1);
+                    it.next();
+                }
+            }
+            offs[2] = g.prims.len() - base;
+            while let Some(&&(rc, k)) = cit.peek() {
                 if rc != c {
                     break;
                 }
-                g.discs.push(circles[k]);
-                it.next();
+                let d = circles[k];
+                g.prims.push(Seg {
+                    ax: d.x,
+                    ay: d.y,
+                    ex: d.radius,
+                    ey: d.radius * d.radius,
+                });
+                cit.next();
             }
-            g.cells[c].circ_end = g.discs.len() as u32;
+            let end = g.prims.len() - base;
+            g.cells[c] = Cell {
+                base: base as u32,
+                land: offs[0] as u32,
+                obst: offs[1] as u32,
+                disc: offs[2] as u32,
+                end: end as u32,
+            };
         }
 
         g.build_skip();
@@ -323,10 +356,10 @@ impl Grid {
             let mut d: Vec<u32> = self
                 .cells
                 .iter()
-                .map(|s| {
-                    let (a, b) = s.segs(layer);
-                    let circ = layer != L_BOUNDARY && s.circ_end > s.circ;
-                    if a < b || circ { 0 } else { FAR }
+                .map(|cell| {
+                    let (a, b) = cell.edges(layer);
+                    let discs = layer != L_BOUNDARY && cell.end > cell.disc;
+                    if a < b || discs { 0 } else { FAR }
                 })
                 .collect();
             for iy in 0..ny {
@@ -367,8 +400,8 @@ impl Grid {
                     d[iy * nx + ix] = m;
                 }
             }
-            for (s, v) in self.skip.iter_mut().zip(d) {
-                s[layer] = v.min(255) as u8;
+            for (k, v) in self.skip[layer].iter_mut().zip(d) {
+                *k = v.min(255) as u8;
             }
         }
     }
@@ -389,8 +422,8 @@ impl Grid {
         for iy in 0..self.ny {
             for ix in 0..self.nx {
                 let c = iy * self.nx + ix;
-                let span = self.cells[c];
-                let segs = &self.segs[span.bounds as usize..span.seg_end as usize];
+                let (a, b) = self.cells[c].edges(L_ALL);
+                let segs = &self.prims[a..b];
                 let bx = self.cell_box(ix, iy, 0.0);
                 let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
                 for (fx, fy) in CANDIDATES {
@@ -457,6 +490,11 @@ impl Grid {
         }
     }
 
+    /// Stored primitive copies.
+    pub fn prim_count(&self) -> usize {
+        self.prims.len()
+    }
+
     /// Number of cells `(nx, ny)` and the cell size, m.
     pub fn dims(&self) -> (usize, usize, f64) {
         (self.nx, self.ny, self.cs)
@@ -466,23 +504,29 @@ impl Grid {
     ///
     /// Hot path: no allocation, no libm call, one square root and three divisions per
     /// ray, then per cell one table load and, in non-empty cells, the primitive tests.
-    pub fn raycast(
+    /// Monomorphised per layer so the layer tests fold away.
+    pub fn raycast<const LAYER: usize>(
         &self,
         ox: f64,
         oy: f64,
         dir_x: f64,
         dir_y: f64,
         max_range: f64,
-        layer: usize,
     ) -> f64 {
+        let layer = LAYER;
         let len2 = dir_x * dir_x + dir_y * dir_y;
         // Written so NaN inputs take the early return too.
         if !(len2 > 0.0 && len2.is_finite() && ox.is_finite() && oy.is_finite() && max_range > 0.0)
         {
             return max_range;
         }
-        let len = len2.sqrt();
-        let (dx, dy) = (dir_x / len, dir_y / len);
+        // Callers mostly pass unit vectors (cos, sin): skip the square root then.
+        let (dx, dy) = if (len2 - 1.0).abs() <= 1e-12 {
+            (dir_x, dir_y)
+        } else {
+            let len = len2.sqrt();
+            (dir_x / len, dir_y / len)
+        };
         let cs = self.cs;
         let (nx, ny) = (self.nx as isize, self.ny as isize);
         // Origin in grid-local metres.
@@ -565,28 +609,30 @@ impl Grid {
         let mut tmax_x = x_exit(ix);
         let mut tmax_y = y_exit(iy);
         let mut best = f64::INFINITY;
+        let skip_table = &self.skip[LAYER][..];
 
         loop {
             let c = (iy * nx + ix) as usize;
-            let skip = self.skip[c][layer];
+            let skip = skip_table[c];
             if skip == 0 {
-                let span = &self.cells[c];
-                let (a, b) = span.segs(layer);
-                for s in &self.segs[a..b] {
+                let cell = &self.cells[c];
+                let (a, b) = cell.edges(layer);
+                for s in &self.prims[a..b] {
                     let t = ray_segment(ox, oy, dx, dy, s);
                     if t < best {
                         best = t;
                     }
                 }
-                if layer != L_BOUNDARY {
-                    for d in &self.discs[span.circ as usize..span.circ_end as usize] {
-                        let t = ray_circle(ox, oy, dx, dy, d);
+                if LAYER != L_BOUNDARY {
+                    let (a, b) = cell.discs();
+                    for p in &self.prims[a..b] {
+                        let t = ray_circle(ox, oy, dx, dy, &disc_of(p));
                         if t < best {
                             best = t;
                         }
                     }
                 }
-            } else if skip >= 2 {
+            } else if skip >= 3 {
                 // Every cell within `r` of this one is empty: leave the block at once.
                 let r = isize::from(skip - 1);
                 let tx = x_exit(ix + r * step_x);
@@ -618,18 +664,15 @@ impl Grid {
             if t_exit >= max_range {
                 return max_range;
             }
-            if tmax_x < tmax_y {
-                ix += step_x;
-                if ix < 0 || ix >= nx {
-                    return best.min(max_range);
-                }
-                tmax_x += delta_x;
-            } else {
-                iy += step_y;
-                if iy < 0 || iy >= ny {
-                    return best.min(max_range);
-                }
-                tmax_y += delta_y;
+            // Branch-free step to the next cell (the choice is data-dependent and would
+            // be mispredicted on diagonal rays).
+            let along_x = tmax_x < tmax_y;
+            ix += if along_x { step_x } else { 0 };
+            iy += if along_x { 0 } else { step_y };
+            tmax_x += if along_x { delta_x } else { 0.0 };
+            tmax_y += if along_x { 0.0 } else { delta_y };
+            if (ix as usize) >= self.nx || (iy as usize) >= self.ny {
+                return best.min(max_range);
             }
         }
     }
@@ -658,12 +701,12 @@ impl Grid {
         };
         let c = iy * self.nx + ix;
         let r = self.refs[c];
-        let span = &self.cells[c];
+        let cell = &self.cells[c];
         let q = [x, y];
         let rp = [r.x, r.y];
-        let crossings = |segs: &[Seg]| -> i32 {
+        let crossings = |(a, b): (usize, usize)| -> i32 {
             let mut n = 0;
-            for s in segs {
+            for s in &self.prims[a..b] {
                 let (a, b) = (s.a(), s.b());
                 let sa = cross3(rp, q, a) > 0.0;
                 let sb = cross3(rp, q, b) > 0.0;
@@ -678,13 +721,11 @@ impl Grid {
             }
             n
         };
-        let segs = &self.segs;
-        let outside = r.outside + crossings(&segs[span.bounds as usize..span.land as usize]);
-        let land = r.land + crossings(&segs[span.land as usize..span.obst as usize]);
-        let obst = r.obst + crossings(&segs[span.obst as usize..span.seg_end as usize]);
-        let in_disc = self.discs[span.circ as usize..span.circ_end as usize]
-            .iter()
-            .any(|d| d.contains(x, y));
+        let outside = r.outside + crossings(cell.run(0, cell.land));
+        let land = r.land + crossings(cell.run(cell.land, cell.obst));
+        let obst = r.obst + crossings(cell.run(cell.obst, cell.disc));
+        let (a, b) = cell.discs();
+        let in_disc = self.prims[a..b].iter().any(|p| disc_of(p).contains(x, y));
         Coverage {
             outside: outside > 0,
             land: land > 0,
@@ -700,18 +741,20 @@ impl Grid {
         let (ix, iy) = (ix as isize, iy as isize);
         let (nx, ny) = (self.nx as isize, self.ny as isize);
         let mut best = max;
-        let k0 = isize::from(self.skip[(iy * nx + ix) as usize][L_ALL]);
+        let k0 = isize::from(self.skip[L_ALL][(iy * nx + ix) as usize]);
         let limit = nx.max(ny);
         let visit = |cx: isize, cy: isize, best: &mut f64| {
             if cx < 0 || cy < 0 || cx >= nx || cy >= ny {
                 return;
             }
-            let span = &self.cells[(cy * nx + cx) as usize];
-            for s in &self.segs[span.bounds as usize..span.seg_end as usize] {
+            let cell = &self.cells[(cy * nx + cx) as usize];
+            let (a, b) = cell.edges(L_ALL);
+            for s in &self.prims[a..b] {
                 *best = best.min(s.distance(x, y));
             }
-            for d in &self.discs[span.circ as usize..span.circ_end as usize] {
-                *best = best.min(((x - d.x).hypot(y - d.y) - d.radius).max(0.0));
+            let (a, b) = cell.discs();
+            for p in &self.prims[a..b] {
+                *best = best.min(((x - p.ax).hypot(y - p.ay) - p.ex).max(0.0));
             }
         };
         let mut k = k0;
@@ -755,20 +798,16 @@ impl Grid {
         };
         let (mut b, mut l, mut o) = (false, false, false);
         self.for_cells_in_box(&bb, 0.0, |c, _, _| {
-            let span = &self.cells[c];
-            let segs = &self.segs;
-            b |= segs[span.bounds as usize..span.land as usize]
-                .iter()
-                .any(|s| s.distance(x, y) < radius);
-            l |= segs[span.land as usize..span.obst as usize]
-                .iter()
-                .any(|s| s.distance(x, y) < radius);
-            o |= segs[span.obst as usize..span.seg_end as usize]
-                .iter()
-                .any(|s| s.distance(x, y) < radius)
-                || self.discs[span.circ as usize..span.circ_end as usize]
+            let cell = &self.cells[c];
+            let near =
+                |(a, b): (usize, usize)| self.prims[a..b].iter().any(|s| s.distance(x, y) < radius);
+            b |= near(cell.run(0, cell.land));
+            l |= near(cell.run(cell.land, cell.obst));
+            let (d0, d1) = cell.discs();
+            o |= near(cell.run(cell.obst, cell.disc))
+                || self.prims[d0..d1]
                     .iter()
-                    .any(|d| (x - d.x).hypot(y - d.y) < radius + d.radius);
+                    .any(|p| (x - p.ax).hypot(y - p.ay) < radius + p.ex);
         });
         (b, l, o)
     }

@@ -292,6 +292,7 @@ fn builtin_map_summary() {
             .filter(|o| matches!(o.shape, Shape::Circle(_)))
             .count();
         let (nx, ny, cs) = m.grid_dims();
+        println!("prims {}", m.grid.prim_count());
         println!(
             "{name}: {:.0} x {:.0} m, origin ({}, {}), {} land polygons ({} vertices), \
              {} obstacles ({} discs, {} polygons), {} zones, {} routes, {} lanes, grid {nx}x{ny} of {cs} m",
@@ -823,108 +824,123 @@ fn a_spec_round_trips_through_toml() {
 // Benchmark
 // ---------------------------------------------------------------------------------
 
-/// ns per radar sweep (36 rays x 200 m over all layers + 8 rays x 100 m boundary) on
-/// Rotterdam, from random navigable points. Run with
-/// `cargo test -p portpilot-sim --release -- --ignored --nocapture radar_sweep`.
-#[test]
-#[ignore]
-fn bench_radar_sweep_rotterdam() {
-    let m = load("rotterdam");
+/// Random navigable points of a map with a heading each.
+fn random_poses(m: &Map, n: usize, seed: u64) -> Vec<(f64, f64, f64)> {
     let e = m.extent();
-    let mut rng = Pcg64::seed_from_u64(99);
-    let mut points = Vec::new();
-    while points.len() < 4096 {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut poses = Vec::with_capacity(n);
+    while poses.len() < n {
         let (x, y) = (
             uniform(&mut rng, e.min_x, e.max_x),
             uniform(&mut rng, e.min_y, e.max_y),
         );
         if m.is_navigable(x, y) {
-            points.push((
-                x,
-                y,
-                uniform(&mut rng, -core::f64::consts::PI, core::f64::consts::PI),
-            ));
+            let psi = uniform(&mut rng, -core::f64::consts::PI, core::f64::consts::PI);
+            poses.push((x, y, psi));
         }
     }
-    let radar: Vec<(f64, f64)> = (0..36)
-        .map(|i| (i as f64 * 10.0_f64.to_radians()).sin_cos())
-        .collect();
-    let boundary: Vec<(f64, f64)> = (0..8)
-        .map(|i| (i as f64 * 45.0_f64.to_radians()).sin_cos())
-        .collect();
-    let sweep = |x: f64, y: f64, psi: f64| {
-        let (sp, cp) = psi.sin_cos();
-        let mut acc = 0.0;
-        for &(s, c) in &radar {
-            let (dx, dy) = (c * cp + s * sp, c * sp - s * cp);
-            acc += m.raycast(x, y, dx, dy, 200.0, Layers::ALL);
-        }
-        for &(s, c) in &boundary {
-            let (dx, dy) = (c * cp + s * sp, c * sp - s * cp);
-            acc += m.raycast(x, y, dx, dy, 100.0, Layers::BOUNDARY);
-        }
-        acc
-    };
+    poses
+}
+
+/// One sensing sweep as the radar model casts it: 36 rays of 200 m over all layers
+/// (sector centres, clockwise from the bow) and 8 boundary rays of 100 m.
+fn radar_sweep(m: &Map, x: f64, y: f64, psi: f64, table: &[(f64, f64); 44]) -> f64 {
+    let (sp, cp) = psi.sin_cos();
+    let mut acc = 0.0;
+    for (k, &(s, c)) in table.iter().enumerate() {
+        // Clockwise bearing b from the bow: world direction psi - b.
+        let (dx, dy) = (cp * c + sp * s, sp * c - cp * s);
+        acc += if k < 36 {
+            m.raycast(x, y, dx, dy, 200.0, Layers::ALL)
+        } else {
+            m.raycast(x, y, dx, dy, 100.0, Layers::BOUNDARY)
+        };
+    }
+    acc
+}
+
+/// Best-of-`rounds` mean time of `f` over `poses`, ns per call.
+fn time_per_pose(poses: &[(f64, f64, f64)], rounds: usize, mut f: impl FnMut(f64, f64, f64) -> f64) -> f64 {
     let mut sink = 0.0;
-    for &(x, y, p) in &points {
-        sink += sweep(x, y, p);
-    }
-    let rounds = 25;
-    let t = std::time::Instant::now();
+    let mut best = f64::INFINITY;
     for _ in 0..rounds {
-        for &(x, y, p) in &points {
-            sink += sweep(x, y, p);
+        let t = std::time::Instant::now();
+        for &(x, y, p) in poses {
+            sink += f(x, y, p);
         }
+        best = best.min(t.elapsed().as_nanos() as f64 / poses.len() as f64);
     }
-    let ns = t.elapsed().as_nanos() as f64 / (rounds * points.len()) as f64;
-    let t = std::time::Instant::now();
-    let mut nav = 0usize;
-    for _ in 0..rounds {
-        for &(x, y, _) in &points {
-            nav += usize::from(m.clearance(x, y, 50.0) > 10.0);
-        }
+    assert!(sink.is_finite());
+    best
+}
+
+/// ns per radar sweep (36 rays x 200 m over all layers + 8 rays x 100 m boundary) on
+/// Rotterdam, from random navigable points, with the other maps for comparison. Run
+/// with `cargo test -p portpilot-sim --release -- --ignored --nocapture bench_`.
+///
+/// "cold" sweeps visit 4096 random points in turn (every sweep starts with cold
+/// caches and an untrained branch predictor); "fleet" sweeps follow 24 vessels that
+/// advance 1 m per tick on slowly turning headings, as a 12 v 12 episode does.
+#[test]
+#[ignore]
+fn bench_radar_sweep_rotterdam() {
+    let mut table = [(0.0, 0.0); 44];
+    for (k, t) in table.iter_mut().enumerate() {
+        let deg = if k < 36 { k as f64 * 10.0 } else { (k - 36) as f64 * 45.0 };
+        *t = deg.to_radians().sin_cos();
     }
-    let ns_clear = t.elapsed().as_nanos() as f64 / (rounds * points.len()) as f64;
-    println!(
-        "rotterdam radar sweep (36 x 200 m + 8 x 100 m): {ns:.0} ns/sweep; \
-         clearance(50 m): {ns_clear:.0} ns  [{sink:.0} {nav}]"
-    );
+    for name in ["rotterdam", "singapore", "los_angeles"] {
+        let m = load(name);
+        let poses = random_poses(&m, 4096, 99);
+        let cold = time_per_pose(&poses, 15, |x, y, p| radar_sweep(&m, x, y, p, &table));
+        // 24 vessels advancing 1 m per tick along slowly turning headings.
+        let fleet: Vec<_> = (0..170)
+            .flat_map(|k| {
+                poses[..24].iter().map(move |&(x, y, p)| {
+                    let psi = p + 0.01 * f64::from(k);
+                    let s = f64::from(k);
+                    (x + s * psi.cos(), y + s * psi.sin(), psi)
+                })
+            })
+            .collect();
+        let warm = time_per_pose(&fleet, 15, |x, y, p| radar_sweep(&m, x, y, p, &table));
+        let clear = time_per_pose(&poses, 15, |x, y, _| m.clearance(x, y, 50.0));
+        let coll = time_per_pose(&poses, 15, |x, y, _| {
+            f64::from(u8::from(m.collides(x, y, 1.5).is_some()))
+        });
+        println!(
+            "{name}: radar sweep (36 x 200 m + 8 x 100 m) {cold:.0} ns cold, {warm:.0} ns fleet; \
+             clearance(50 m) {clear:.0} ns; collides {coll:.0} ns"
+        );
+    }
 }
 
 #[test]
 #[ignore]
 fn bench_breakdown() {
-    let m = load("rotterdam");
+    for name in ["rotterdam", "singapore", "los_angeles"] {
+    let m = load(name);
     let e = m.extent();
     let mut rng = Pcg64::seed_from_u64(99);
-    let mut points = Vec::new();
-    while points.len() < 4096 {
-        let (x, y) = (
-            uniform(&mut rng, e.min_x, e.max_x),
-            uniform(&mut rng, e.min_y, e.max_y),
-        );
+    let mut rays = Vec::new();
+    while rays.len() < 20000 {
+        let (x, y) = (uniform(&mut rng, e.min_x, e.max_x), uniform(&mut rng, e.min_y, e.max_y));
         if m.is_navigable(x, y) {
-            points.push((x, y, uniform(&mut rng, -3.0, 3.0)));
+            let a: f64 = uniform(&mut rng, -3.0, 3.0);
+            rays.push((x, y, a.cos(), a.sin()));
         }
     }
-    for (label, layers, range) in [
-        ("none", Layers::NONE, 200.0),
-        ("boundary200", Layers::BOUNDARY, 200.0),
-        ("obst200", Layers::OBSTACLES, 200.0),
-        ("all200", Layers::ALL, 200.0),
-        ("all20", Layers::ALL, 20.0),
-    ] {
-        let t = std::time::Instant::now();
+    for (label, layers, range) in [("all1", Layers::ALL, 1.0), ("all10", Layers::ALL, 10.0), ("all50", Layers::ALL, 50.0), ("all200", Layers::ALL, 200.0), ("bnd100", Layers::BOUNDARY, 100.0)] {
+        let mut best = f64::INFINITY;
         let mut acc = 0.0;
-        for _ in 0..10 {
-            for &(x, y, p) in &points {
-                for i in 0..44 {
-                    let a = p + i as f64 * 0.1428;
-                    acc += m.raycast(x, y, a.cos(), a.sin(), range, layers);
-                }
+        for _ in 0..5 {
+            let t = std::time::Instant::now();
+            for &(x, y, dx, dy) in &rays {
+                acc += m.raycast(x, y, dx, dy, range, layers);
             }
+            best = best.min(t.elapsed().as_nanos() as f64 / rays.len() as f64);
         }
-        let ns = t.elapsed().as_nanos() as f64 / (10 * points.len() * 44) as f64;
-        println!("{label}: {ns:.1} ns/ray [{acc:.0}]");
+        println!("{name} {label}: {best:.1} ns/ray, mean range {:.1}", acc / 5.0 / rays.len() as f64);
+    }
     }
 }

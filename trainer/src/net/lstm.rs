@@ -7,6 +7,7 @@
 //! `faer`'s products with `Par::Seq` use no heap memory; `tests/alloc.rs` checks it).
 
 use super::Dims;
+use super::act::{sigmoid, tanh};
 use super::arena::{Grads, Params};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -71,17 +72,16 @@ fn linear_forward(out: &mut [f32], x: &[f32], w: &[f32], b: &[f32], n: usize, k:
 }
 
 fn tanh_inplace(x: &mut [f32]) {
-    x.iter_mut().for_each(|v| *v = v.tanh());
+    x.iter_mut().for_each(|v| *v = tanh(*v));
+}
+
+fn sigmoid_inplace(x: &mut [f32]) {
+    x.iter_mut().for_each(|v| *v = sigmoid(*v));
 }
 
 /// `d *= 1 - y^2`: through `y = tanh(z)`, from `d_y` to `d_z`.
 fn tanh_backward_inplace(d: &mut [f32], y: &[f32]) {
     d.iter_mut().zip(y).for_each(|(d, y)| *d *= 1.0 - y * y);
-}
-
-#[inline(always)]
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
 }
 
 // ---------------------------------------------------------------------------------------
@@ -105,24 +105,23 @@ fn cell_forward(
         .zip(c.chunks_exact_mut(hd))
         .zip(tanh_c.chunks_exact_mut(hd))
         .zip(h.chunks_exact_mut(hd));
+    // Simple passes over contiguous slices, each of which the compiler vectorises.
     for ((((z, cp), c), tc), h) in rows {
         let (zi, rest) = z.split_at_mut(hd);
         let (zf, rest) = rest.split_at_mut(hd);
         let (zg, zo) = rest.split_at_mut(hd);
-        for j in 0..hd {
-            let i = sigmoid(zi[j]);
-            let f = sigmoid(zf[j]);
-            let g = zg[j].tanh();
-            let o = sigmoid(zo[j]);
-            let cj = f * cp[j] + i * g;
-            let tcj = cj.tanh();
-            zi[j] = i;
-            zf[j] = f;
-            zg[j] = g;
-            zo[j] = o;
-            c[j] = cj;
-            tc[j] = tcj;
-            h[j] = o * tcj;
+        sigmoid_inplace(zi);
+        sigmoid_inplace(zf);
+        tanh_inplace(zg);
+        sigmoid_inplace(zo);
+        for ((((c, &cp), &i), &f), &g) in c.iter_mut().zip(cp).zip(&*zi).zip(&*zf).zip(&*zg) {
+            *c = f * cp + i * g;
+        }
+        for (tc, &c) in tc.iter_mut().zip(&*c) {
+            *tc = tanh(c);
+        }
+        for ((h, &tc), &o) in h.iter_mut().zip(&*tc).zip(&*zo) {
+            *h = o * tc;
         }
     }
 }
@@ -143,7 +142,12 @@ fn cell_backward(
     d_z: &mut [f32],
 ) {
     let hd = d_c.len();
-    let (tc, cp, dho, dhn) = (&tanh_c[..hd], &c_prev[..hd], &d_h_out[..hd], &d_h_next[..hd]);
+    let (tc, cp, dho, dhn) = (
+        &tanh_c[..hd],
+        &c_prev[..hd],
+        &d_h_out[..hd],
+        &d_h_next[..hd],
+    );
     let (ai, rest) = gates[..4 * hd].split_at(hd);
     let (af, rest) = rest.split_at(hd);
     let (ag, ao) = rest.split_at(hd);
@@ -544,7 +548,15 @@ pub fn backward<'c>(
     tanh_backward_inplace(&mut cc.d_y2, &cc.y2);
     mm_atb_add(g.w_fc2, &cc.d_y2, &cc.y1, n, d.f2, d.f1);
     add_col_sums(g.b_fc2, &cc.d_y2);
-    mm_ab(&mut cc.d_y1, Accum::Replace, &cc.d_y2, w.w_fc2, n, d.f2, d.f1);
+    mm_ab(
+        &mut cc.d_y1,
+        Accum::Replace,
+        &cc.d_y2,
+        w.w_fc2,
+        n,
+        d.f2,
+        d.f1,
+    );
 
     // fc1: y1 = tanh(h W_fc1^T + b_fc1).
     tanh_backward_inplace(&mut cc.d_y1, &cc.y1);
@@ -705,15 +717,7 @@ impl StepWorkspace {
         // h is only read by the recurrent product, which completes before the cell
         // writes the new h.
         let d_h = d.h;
-        mm_abt(
-            &mut self.gates,
-            Accum::Add,
-            h,
-            p.views().w_hh,
-            b,
-            d_h,
-            d.g,
-        );
+        mm_abt(&mut self.gates, Accum::Add, h, p.views().w_hh, b, d_h, d.g);
         cell_forward(&mut self.gates, &self.c_prev, c, &mut self.tanh_c, h, d_h);
         heads_forward(
             p,

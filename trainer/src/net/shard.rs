@@ -3,8 +3,10 @@
 //!
 //! Sequences are independent, so a shard computes exactly what the single-threaded
 //! kernels compute on its slots; only the order of the final gradient sum differs.
-//! Threads are scoped (`std::thread::scope`) and spawned per call: ~20 us against the
-//! milliseconds of a minibatch. Shard 0 runs on the calling thread.
+//! Threads are scoped (`std::thread::scope`) and spawned per call, tens of microseconds
+//! against the milliseconds of a minibatch; spawning allocates, so unlike the bare
+//! kernels this runner is not allocation-free. Shard 0 runs on the calling thread and
+//! adds straight into the caller's gradient arena. Measurements: `net` module docs.
 
 use super::Dims;
 use super::arena::{Grads, Params};
@@ -37,12 +39,19 @@ struct Shard {
 }
 
 /// Copies rows `b0..b1` of every time step of `src [T, B, w]` into `dst [T, Bk, w]`.
-fn gather<T: Copy + Default>(dst: &mut Vec<T>, src: &[T], t: usize, b: usize, w: usize, b0: usize, b1: usize) {
+fn gather<T: Copy + Default>(
+    dst: &mut Vec<T>,
+    src: &[T],
+    t: usize,
+    b: usize,
+    w: usize,
+    b0: usize,
+    b1: usize,
+) {
     let bk = b1 - b0;
     dst.resize(t * bk * w, T::default());
     for s in 0..t {
-        dst[s * bk * w..(s + 1) * bk * w]
-            .copy_from_slice(&src[(s * b + b0) * w..(s * b + b1) * w]);
+        dst[s * bk * w..(s + 1) * bk * w].copy_from_slice(&src[(s * b + b0) * w..(s * b + b1) * w]);
     }
 }
 
@@ -50,8 +59,7 @@ fn gather<T: Copy + Default>(dst: &mut Vec<T>, src: &[T], t: usize, b: usize, w:
 fn scatter(dst: &mut [f32], src: &[f32], t: usize, b: usize, w: usize, b0: usize, b1: usize) {
     let bk = b1 - b0;
     for s in 0..t {
-        dst[(s * b + b0) * w..(s * b + b1) * w]
-            .copy_from_slice(&src[s * bk * w..(s + 1) * bk * w]);
+        dst[(s * b + b0) * w..(s * b + b1) * w].copy_from_slice(&src[s * bk * w..(s + 1) * bk * w]);
     }
 }
 
@@ -95,7 +103,14 @@ impl Shard {
                 &mut self.grads
             }
         };
-        backward(p, &mut self.cache, &self.d_mean, &self.d_value, d_log_std, g);
+        backward(
+            p,
+            &mut self.cache,
+            &self.d_mean,
+            &self.d_value,
+            d_log_std,
+            g,
+        );
     }
 }
 

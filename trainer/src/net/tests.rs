@@ -113,9 +113,8 @@ struct Loss {
 impl Loss {
     fn random(d: Dims, n: usize, seed: u64) -> Self {
         let mut rng = Pcg64::seed_from_u64(seed);
-        let mut u = |k: usize| -> Vec<f32> {
-            (0..k).map(|_| rng.random_range(-1.0f32..1.0)).collect()
-        };
+        let mut u =
+            |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
         Self {
             w_m: u(n * d.a),
             w_v: u(n),
@@ -185,7 +184,14 @@ fn analytic(p: &Params, prob: &Problem, loss: &Loss) -> (Grads, Vec<f32>, Vec<f3
 }
 
 /// Checks every tensor and `h0`, `c0`; returns `(name, worst ratio, worst abs error)`.
-fn gradient_check(p: &Params, prob: &Problem, loss: &Loss, g: &Grads, dh: &[f32], dc: &[f32]) -> Vec<(String, f64, f64)> {
+fn gradient_check(
+    p: &Params,
+    prob: &Problem,
+    loss: &Loss,
+    g: &Grads,
+    dh: &[f32],
+    dc: &[f32],
+) -> Vec<(String, f64, f64)> {
     let layout = p.layout();
     let p64 = to_f64(p.as_slice());
     let input = prob.ref_input();
@@ -347,7 +353,12 @@ fn step_by_step_equals_batched_forward_including_resets() {
         let mut worst = 0.0f32;
         for s in 0..t {
             reset_state(&prob.first[s * b..(s + 1) * b], &mut h, &mut c);
-            let (mean, value) = ws.step(&p, &prob.obs[s * b * d.i0..(s + 1) * b * d.i0], &mut h, &mut c);
+            let (mean, value) = ws.step(
+                &p,
+                &prob.obs[s * b * d.i0..(s + 1) * b * d.i0],
+                &mut h,
+                &mut c,
+            );
             let m_ref = &out.mean[s * b * d.a..(s + 1) * b * d.a];
             let v_ref = &out.value[s * b..(s + 1) * b];
             for (x, y) in mean.iter().zip(m_ref).chain(value.iter().zip(v_ref)) {
@@ -358,7 +369,10 @@ fn step_by_step_equals_batched_forward_including_resets() {
             worst = worst.max((x - y).abs());
         }
         println!("{:?}: step vs batched max diff {worst:.2e}", a.layers);
-        assert!(worst <= 1e-5, "step-by-step differs from batched by {worst}");
+        assert!(
+            worst <= 1e-5,
+            "step-by-step differs from batched by {worst}"
+        );
     }
 }
 
@@ -445,17 +459,21 @@ fn layout_is_the_policy_files_tensor_order() {
 }
 
 fn gram_error(w: &[f32], rows: usize, cols: usize, gain: f32) -> f64 {
-    // Rows orthonormal (W W^T) if rows <= cols, else columns (W^T W).
-    let (k, n, at): (usize, usize, Box<dyn Fn(usize, usize) -> f64>) = if rows <= cols {
-        (rows, cols, Box::new(|a, j| f64::from(w[a * cols + j])))
+    // Rows orthonormal (W W^T) if rows <= cols, else columns (W^T W): take the vectors
+    // that must be orthonormal as the rows of `v [k, n]`.
+    let (k, n) = (rows.min(cols), rows.max(cols));
+    let v: Vec<f64> = if rows <= cols {
+        w.iter().map(|&x| f64::from(x)).collect()
     } else {
-        (cols, rows, Box::new(|a, j| f64::from(w[j * cols + a])))
+        (0..cols)
+            .flat_map(|c| (0..rows).map(move |r| f64::from(w[r * cols + c])))
+            .collect()
     };
     let g2 = f64::from(gain) * f64::from(gain);
     let mut worst = 0.0f64;
     for a in 0..k {
         for b in 0..k {
-            let dot: f64 = (0..n).map(|j| at(a, j) * at(b, j)).sum();
+            let dot: f64 = (0..n).map(|j| v[a * n + j] * v[b * n + j]).sum();
             let want = if a == b { g2 } else { 0.0 };
             worst = worst.max((dot - want).abs() / g2);
         }
@@ -596,13 +614,20 @@ fn gaussian_log_prob_and_entropy_match_closed_forms_and_gradients() {
         let (mut up, mut down) = (mean, mean);
         up[j] += h;
         down[j] -= h;
-        let num = 2.0 * (gaussian::log_prob(&a, &up, &log_std) - gaussian::log_prob(&a, &down, &log_std)) / (2.0 * h);
+        let num = 2.0
+            * (gaussian::log_prob(&a, &up, &log_std) - gaussian::log_prob(&a, &down, &log_std))
+            / (2.0 * h);
         assert!((num - dm[j]).abs() < 1e-3, "d mean {j}: {num} vs {}", dm[j]);
         let (mut up, mut down) = (log_std, log_std);
         up[j] += h;
         down[j] -= h;
-        let num = 2.0 * (gaussian::log_prob(&a, &mean, &up) - gaussian::log_prob(&a, &mean, &down)) / (2.0 * h);
-        assert!((num - dl[j]).abs() < 1e-3, "d log_std {j}: {num} vs {}", dl[j]);
+        let num = 2.0 * (gaussian::log_prob(&a, &mean, &up) - gaussian::log_prob(&a, &mean, &down))
+            / (2.0 * h);
+        assert!(
+            (num - dl[j]).abs() < 1e-3,
+            "d log_std {j}: {num} vs {}",
+            dl[j]
+        );
     }
     let mut de = [0.5f32; 2];
     gaussian::entropy_backward(-0.25, &mut de);

@@ -1,0 +1,262 @@
+//! Crash-safe checkpoints: weights, optimiser state, curriculum state and counters in one
+//! file, written to a temporary name, fsynced, renamed into place and the directory
+//! fsynced; every file carries a CRC-32C so a torn or corrupt one is detected and the
+//! previous checkpoint used instead.
+//!
+//! Layout: `magic "PPCK" | version u32 | json_len u64 | json | n_f32 u64 | f32 LE data |
+//! crc32c u32` (the CRC covers everything before it). The JSON holds the configuration,
+//! counters and curriculum; the data are params, Adam `m`, Adam `v`, concatenated.
+//!
+//! The RNG needs no state of its own: every rollout and every update derives its
+//! generator from the run seed and the update index, so a resumed run draws exactly
+//! what an uninterrupted one would.
+
+use crate::config::TrainConfig;
+use crate::curriculum::Scheduler;
+use portpilot_protocol::crc32c::crc32c;
+use serde::{Deserialize, Serialize};
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+const MAGIC: &[u8; 4] = b"PPCK";
+const VERSION: u32 = 1;
+/// Checkpoints kept on disk (the newest and its predecessor).
+pub const KEEP: usize = 2;
+
+/// Counters and curriculum of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    /// Configuration the run was started with.
+    pub config: TrainConfig,
+    /// Updates completed.
+    pub updates: u64,
+    /// Agent steps completed.
+    pub steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Adam step counter.
+    pub adam_step: u64,
+    /// Curriculum.
+    pub scheduler: Scheduler,
+    /// Stage transitions so far: (update, steps, new stage, reason).
+    pub transitions: Vec<(u64, u64, String, String)>,
+    /// Wall-clock seconds spent before this checkpoint (over all sittings).
+    pub elapsed_s: f64,
+}
+
+/// A loaded checkpoint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checkpoint {
+    /// Counters and curriculum.
+    pub state: RunState,
+    /// Parameters.
+    pub params: Vec<f32>,
+    /// Adam first moments.
+    pub adam_m: Vec<f32>,
+    /// Adam second moments.
+    pub adam_v: Vec<f32>,
+}
+
+/// Why a checkpoint could not be read.
+#[derive(Debug)]
+pub enum CheckpointError {
+    /// The file could not be read.
+    Io(std::io::Error),
+    /// Not a checkpoint, truncated, or corrupt (the reason).
+    Corrupt(&'static str),
+}
+
+impl core::fmt::Display for CheckpointError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Io(e) => write!(f, "checkpoint unreadable: {e}"),
+            Self::Corrupt(why) => write!(f, "checkpoint corrupt: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for CheckpointError {}
+
+impl Checkpoint {
+    /// The file's bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let json = serde_json::to_vec(&self.state).unwrap_or_default();
+        let n = self.params.len() + self.adam_m.len() + self.adam_v.len();
+        let mut b = Vec::with_capacity(24 + json.len() + 4 * n);
+        b.extend_from_slice(MAGIC);
+        b.extend_from_slice(&VERSION.to_le_bytes());
+        b.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        b.extend_from_slice(&json);
+        b.extend_from_slice(&(n as u64).to_le_bytes());
+        b.extend_from_slice(&(self.params.len() as u64).to_le_bytes());
+        for v in self.params.iter().chain(&self.adam_m).chain(&self.adam_v) {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        let crc = crc32c(&b);
+        b.extend_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    /// Parses and verifies a file's bytes.
+    pub fn from_bytes(b: &[u8]) -> Result<Self, CheckpointError> {
+        let bad = CheckpointError::Corrupt;
+        if b.len() < 32 || &b[..4] != MAGIC {
+            return Err(bad("not a portpilot checkpoint"));
+        }
+        let (body, tail) = b.split_at(b.len() - 4);
+        let stored = u32::from_le_bytes(tail.try_into().map_err(|_| bad("short"))?);
+        if crc32c(body) != stored {
+            return Err(bad("CRC mismatch (torn or damaged file)"));
+        }
+        let u32_at = |o: usize| {
+            body.get(o..o + 4)
+                .map(|s| u32::from_le_bytes(s.try_into().unwrap_or_default()))
+        };
+        let u64_at = |o: usize| {
+            body.get(o..o + 8)
+                .map(|s| u64::from_le_bytes(s.try_into().unwrap_or_default()))
+        };
+        if u32_at(4) != Some(VERSION) {
+            return Err(bad("unknown version"));
+        }
+        let jl = u64_at(8).ok_or(bad("short"))? as usize;
+        let json = body.get(16..16 + jl).ok_or(bad("short"))?;
+        let state: RunState =
+            serde_json::from_slice(json).map_err(|_| bad("state does not parse"))?;
+        let o = 16 + jl;
+        let n = u64_at(o).ok_or(bad("short"))? as usize;
+        let np = u64_at(o + 8).ok_or(bad("short"))? as usize;
+        let data = body.get(o + 16..).ok_or(bad("short"))?;
+        if data.len() != 4 * n || np > n || (n - np) % 2 != 0 {
+            return Err(bad("data length"));
+        }
+        let vals: Vec<f32> = data
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let nm = (n - np) / 2;
+        Ok(Self {
+            state,
+            params: vals[..np].to_vec(),
+            adam_m: vals[np..np + nm].to_vec(),
+            adam_v: vals[np + nm..].to_vec(),
+        })
+    }
+}
+
+/// Writes `bytes` to `path` crash-safely: temp file, fsync, rename, fsync directory.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    fs::rename(&tmp, path)?;
+    File::open(dir)?.sync_all()?;
+    Ok(())
+}
+
+fn ckpt_path(dir: &Path, updates: u64) -> PathBuf {
+    dir.join(format!("checkpoint-{updates:08}.ppck"))
+}
+
+/// Checkpoint files in `dir`, newest first.
+pub fn list(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ppck"))
+        .collect();
+    v.sort();
+    v.reverse();
+    v
+}
+
+/// Saves a checkpoint and prunes all but the newest [`KEEP`].
+pub fn save(dir: &Path, ck: &Checkpoint) -> std::io::Result<PathBuf> {
+    fs::create_dir_all(dir)?;
+    let path = ckpt_path(dir, ck.state.updates);
+    write_atomic(&path, &ck.to_bytes())?;
+    for old in list(dir).into_iter().skip(KEEP) {
+        let _ = fs::remove_file(old);
+    }
+    Ok(path)
+}
+
+/// Loads the newest readable checkpoint of `dir`, reporting each one skipped.
+pub fn load_latest(
+    dir: &Path,
+    mut skipped: impl FnMut(&Path, &CheckpointError),
+) -> Option<(PathBuf, Checkpoint)> {
+    for p in list(dir) {
+        match fs::read(&p)
+            .map_err(CheckpointError::Io)
+            .and_then(|b| Checkpoint::from_bytes(&b))
+        {
+            Ok(ck) => return Some((p, ck)),
+            Err(e) => skipped(&p, &e),
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(updates: u64) -> Checkpoint {
+        Checkpoint {
+            state: RunState {
+                config: TrainConfig::default(),
+                updates,
+                steps: updates * 40960,
+                episodes: 12,
+                adam_step: updates * 60,
+                scheduler: Scheduler::new(&TrainConfig::default()),
+                transitions: vec![(3, 122_880, "1b".into(), "proficient".into())],
+                elapsed_s: 12.5,
+            },
+            params: vec![1.0, -2.5, 3.25],
+            adam_m: vec![0.1, 0.2, 0.3],
+            adam_v: vec![0.01, 0.02, 0.03],
+        }
+    }
+
+    #[test]
+    fn round_trip_and_corruption_detected() {
+        let ck = sample(5);
+        let b = ck.to_bytes();
+        assert_eq!(Checkpoint::from_bytes(&b).unwrap(), ck);
+        for i in (0..b.len()).step_by(3) {
+            let mut c = b.clone();
+            c[i] ^= 0x10;
+            assert!(Checkpoint::from_bytes(&c).is_err(), "flip at {i} accepted");
+        }
+        assert!(Checkpoint::from_bytes(&b[..b.len() - 1]).is_err());
+    }
+
+    #[test]
+    fn a_corrupt_newest_checkpoint_falls_back_to_the_previous() {
+        let dir = std::env::temp_dir().join(format!("portpilot-ckpt-test-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        save(&dir, &sample(1)).unwrap();
+        save(&dir, &sample(2)).unwrap();
+        save(&dir, &sample(3)).unwrap();
+        assert_eq!(list(&dir).len(), KEEP, "older checkpoints pruned");
+        // Tear the newest.
+        let newest = list(&dir)[0].clone();
+        let b = fs::read(&newest).unwrap();
+        fs::write(&newest, &b[..b.len() / 2]).unwrap();
+        let mut skipped = Vec::new();
+        let (p, ck) = load_latest(&dir, |p, _| skipped.push(p.to_path_buf())).unwrap();
+        assert_eq!(ck.state.updates, 2);
+        assert_eq!(skipped, vec![newest]);
+        assert!(p.to_string_lossy().contains("00000002"));
+        let _ = fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,186 @@
+//! The one training configuration: every hyperparameter with a doc line, defaults = the
+//! paper's table (batch 2048, buffer 40960, lr 3e-4, gamma 0.99, GAE lambda 0.95,
+//! clip 0.2, LSTM hidden 128, 8 parallel environments, 5 M steps), loadable from TOML.
+
+use portpilot_sim::reward::RewardConfig;
+use serde::{Deserialize, Serialize};
+
+/// Which algorithm a run trains (the proposed method and the comparison variants).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Curriculum {
+    /// The paper's staged curriculum with success-gated advancement.
+    #[default]
+    Staged,
+    /// No curriculum: train on the final stage from the start.
+    None,
+    /// Train on one stage only (stage-isolated ablation): `fixed_stage`.
+    Fixed,
+}
+
+/// Hyperparameters of a training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Seed of everything random in the run.
+    pub seed: u64,
+    /// Agent (USV decision) steps to train for. Paper: 5 M.
+    pub total_steps: u64,
+    /// Parallel environments (worlds). Paper: 8.
+    pub n_envs: usize,
+    /// Agent steps per rollout (PPO buffer). Paper: 40960.
+    pub buffer_size: usize,
+    /// Agent steps per minibatch. Paper: 2048.
+    pub batch_size: usize,
+    /// Passes over each rollout. ML-Agents' default: 3.
+    pub epochs: usize,
+    /// Truncated-BPTT sequence length, steps; minibatches hold whole sequences.
+    pub seq_len: usize,
+    /// Adam learning rate at the start (annealed linearly to 0). Paper: 3e-4.
+    pub learning_rate: f32,
+    /// Anneal the learning rate linearly to zero over the run.
+    pub anneal_lr: bool,
+    /// Discount. Paper: 0.99.
+    pub gamma: f32,
+    /// GAE lambda. Paper: 0.95.
+    pub gae_lambda: f32,
+    /// PPO clip range epsilon (policy and value). Paper: 0.2.
+    pub clip: f32,
+    /// Clip the value loss (CleanRL's `clip_vloss`).
+    pub clip_value_loss: bool,
+    /// Value-loss coefficient.
+    pub vf_coef: f32,
+    /// Entropy-bonus coefficient (ML-Agents' beta default 5e-3).
+    pub ent_coef: f32,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: f32,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// LSTM hidden size. Paper: 128.
+    pub hidden: u32,
+    /// MLP encoder width before the LSTM (0: none). The paper's encoder: 128.
+    pub encoder: u32,
+    /// Widths of the two fully connected layers after the LSTM.
+    pub fc: [u32; 2],
+    /// Initial log standard deviation of the Gaussian policy.
+    pub init_log_std: f32,
+    /// Threads: the simulator steps and the update's shards run on this many.
+    pub threads: usize,
+    /// Curriculum mode.
+    pub curriculum: Curriculum,
+    /// The stage of `Curriculum::None` / `Curriculum::Fixed` (name, e.g. `"3"`).
+    pub fixed_stage: String,
+    /// Success rate over the last `advance_window` episodes that advances a stage. Paper: 0.8.
+    pub advance_success: f64,
+    /// Episodes of the moving window that gates advancement. Paper: 100.
+    pub advance_window: usize,
+    /// Episode budget per curriculum stage (1a, 1b, 2a, 2b; the last stage runs to the end).
+    pub stage_episode_budget: [u64; 4],
+    /// Updates between checkpoints.
+    pub checkpoint_every: u64,
+    /// Reward weights and variant.
+    pub reward: RewardConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            total_steps: 5_000_000,
+            n_envs: 8,
+            buffer_size: 40_960,
+            batch_size: 2048,
+            epochs: 3,
+            seq_len: 16,
+            learning_rate: 3e-4,
+            anneal_lr: true,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            clip_value_loss: true,
+            vf_coef: 0.5,
+            ent_coef: 0.005,
+            max_grad_norm: 0.5,
+            norm_adv: true,
+            hidden: 128,
+            encoder: 128,
+            fc: [128, 128],
+            init_log_std: -0.5,
+            threads: 2,
+            curriculum: Curriculum::Staged,
+            fixed_stage: "3".to_string(),
+            advance_success: 0.8,
+            advance_window: 100,
+            stage_episode_budget: [2000, 2000, 3000, 3000],
+            checkpoint_every: 10,
+            reward: RewardConfig::default(),
+        }
+    }
+}
+
+/// Why a configuration was refused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError(pub String);
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl TrainConfig {
+    /// Parses a TOML file's text; unknown keys are refused with their line.
+    pub fn from_toml_str(s: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(s).map_err(|e| ConfigError(format!("config: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks ranges and consistency.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: &str| Err(ConfigError(m.to_string()));
+        if self.n_envs == 0 || self.threads == 0 || self.epochs == 0 {
+            return bad("n_envs, threads and epochs must be at least 1");
+        }
+        if self.seq_len == 0 || self.batch_size < self.seq_len {
+            return bad("batch_size must hold at least one sequence of seq_len steps");
+        }
+        if self.buffer_size < self.batch_size {
+            return bad("buffer_size must be at least batch_size");
+        }
+        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
+            return bad("learning_rate must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return bad("gamma and gae_lambda must be in [0, 1]");
+        }
+        if self.hidden == 0 || self.fc.contains(&0) {
+            return bad("hidden and fc widths must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.advance_success) || self.advance_window == 0 {
+            return bad("advance_success must be in [0, 1] and advance_window positive");
+        }
+        if self.curriculum != Curriculum::Staged
+            && portpilot_sim::stage::by_name(&self.fixed_stage).is_none()
+        {
+            return Err(ConfigError(format!(
+                "fixed_stage `{}` is not a stage",
+                self.fixed_stage
+            )));
+        }
+        Ok(())
+    }
+
+    /// The network architecture of this configuration.
+    pub fn architecture(&self) -> portpilot_protocol::policy::Architecture {
+        portpilot_protocol::policy::Architecture::new(
+            portpilot_protocol::OBS_DIM as u32,
+            self.encoder,
+            self.hidden,
+            self.fc,
+            portpilot_protocol::ACTION_DIM as u32,
+        )
+    }
+}

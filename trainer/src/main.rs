@@ -1,0 +1,176 @@
+//! `portpilot-trainer`: train the shared recurrent PPO policy over the curriculum, and
+//! evaluate policies.
+//!
+//! ```text
+//! portpilot-trainer train [--config F] [--out DIR] [--seed N] [--total-steps N] [--resume]
+//! portpilot-trainer eval --policy F (--stage S | --scenario FILE) --episodes N --seed S --json
+//! ```
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use portpilot_protocol::policy::{Expect, Policy};
+use portpilot_trainer::config::TrainConfig;
+use portpilot_trainer::eval::{Source, evaluate};
+use portpilot_trainer::train::{Run, RunOptions};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "portpilot-trainer",
+    about = "Shared recurrent PPO for port USVs"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Trains a policy (with no options: the built-in default, the paper's setup).
+    Train {
+        /// TOML configuration (every field optional; defaults = the paper's table).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/default")]
+        out: PathBuf,
+        /// Seed (overrides the configuration's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Agent steps (overrides the configuration's).
+        #[arg(long)]
+        total_steps: Option<u64>,
+        /// Continue from the newest valid checkpoint in OUT/checkpoints.
+        #[arg(long)]
+        resume: bool,
+        /// Stop after this many updates in this sitting (resume later with --resume).
+        #[arg(long)]
+        max_updates: Option<u64>,
+    },
+    /// Evaluates a policy deterministically (mean action) and prints the metrics.
+    Eval {
+        /// Policy file.
+        #[arg(long)]
+        policy: PathBuf,
+        /// Stage (1, 2, 3 = 1b, 2b, 3; or 1a, 1b, 2a, 2b, 3, 3-6v6, 3-12v12).
+        #[arg(long, conflicts_with = "scenario")]
+        stage: Option<String>,
+        /// Scenario file instead of a stage.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// USV-episodes to evaluate.
+        #[arg(long, default_value_t = 500)]
+        episodes: usize,
+        /// Evaluation seed (its stream is disjoint from training's).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Print one JSON object (otherwise a short table).
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> Result<()> {
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let cmd = Cli::parse().cmd.unwrap_or(Cmd::Train {
+        config: None,
+        out: PathBuf::from("runs/default"),
+        seed: None,
+        total_steps: None,
+        resume: false,
+        max_updates: None,
+    });
+    match cmd {
+        Cmd::Train {
+            config,
+            out,
+            seed,
+            total_steps,
+            resume,
+            max_updates,
+        } => {
+            let mut cfg = match &config {
+                Some(p) => {
+                    let s = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    TrainConfig::from_toml_str(&s).with_context(|| format!("in {}", p.display()))?
+                }
+                None => TrainConfig::default(),
+            };
+            if let Some(s) = seed {
+                cfg.seed = s;
+            }
+            if let Some(n) = total_steps {
+                cfg.total_steps = n;
+            }
+            let opts = RunOptions {
+                out,
+                resume,
+                command,
+                max_updates_this_sitting: max_updates,
+                verbose: true,
+            };
+            let mut run = Run::new(cfg, opts)?;
+            let s = run.run()?;
+            eprintln!(
+                "trained {} steps in {:.1} s ({:.0} steps/s): simulation {:.1} s, inference {:.1} s, update {:.1} s; final stage {}, success {:.1} %; policy {}",
+                s.steps,
+                s.wall_s,
+                s.steps_per_sec,
+                s.time.simulation_s,
+                s.time.inference_s,
+                s.time.update_s,
+                s.final_stage,
+                100.0 * s.final_success_rate,
+                s.policy
+            );
+            Ok(())
+        }
+        Cmd::Eval {
+            policy,
+            stage,
+            scenario,
+            episodes,
+            seed,
+            threads,
+            json,
+        } => {
+            let bytes =
+                std::fs::read(&policy).with_context(|| format!("reading {}", policy.display()))?;
+            let p = Policy::from_bytes(&bytes, &Expect::default())
+                .with_context(|| format!("loading {}", policy.display()))?;
+            let src = match (stage, scenario) {
+                (Some(s), None) => {
+                    Source::Stage(portpilot_sim::stage::by_name(&s).with_context(|| {
+                        format!(
+                            "unknown stage `{s}` (known: {})",
+                            portpilot_sim::stage::names().join(", ")
+                        )
+                    })?)
+                }
+                (None, Some(f)) => {
+                    Source::Scenario(Arc::new(portpilot_sim::scenario::from_file(&f)?))
+                }
+                _ => bail!("give exactly one of --stage or --scenario"),
+            };
+            let (summary, _) = evaluate(
+                &p,
+                &src,
+                episodes,
+                seed,
+                threads,
+                &portpilot_sim::world::WorldConfig::default(),
+            )?;
+            if json {
+                println!("{}", serde_json::to_string(&summary)?);
+            } else {
+                println!("{}", serde_json::to_string_pretty(&summary)?);
+            }
+            Ok(())
+        }
+    }
+}

@@ -199,7 +199,7 @@ impl Batch {
         threads: usize,
         seed: u64,
     ) -> Self {
-        Self::with_worlds(stage.usvs, spec, n_envs, threads, seed, |s| {
+        Self::with_worlds(stage.usvs, spec, n_envs, threads, seed, |_, s| {
             World::new(stage, Arc::clone(&map), cfg.clone(), s)
         })
     }
@@ -214,19 +214,21 @@ impl Batch {
         seed: u64,
     ) -> Self {
         let usvs = sc.usvs.len();
-        Self::with_worlds(usvs, spec, n_envs, threads, seed, |s| {
+        Self::with_worlds(usvs, spec, n_envs, threads, seed, |_, s| {
             World::from_scenario(Arc::clone(&sc), cfg.clone(), s)
         })
     }
 
-    /// `n_envs` worlds made by `make(seed)`, each with `usvs` USVs.
+    /// `n_envs` worlds made by `make(env_index, seed)`, with `usvs` agent slots each; a
+    /// world with fewer USVs leaves its extra slots permanently invalid (so worlds of
+    /// different stages can share a batch).
     pub fn with_worlds(
         usvs: usize,
         spec: ActionSpec,
         n_envs: usize,
         threads: usize,
         seed: u64,
-        mut make: impl FnMut(u64) -> World,
+        mut make: impl FnMut(usize, u64) -> World,
     ) -> Self {
         let threads = threads.clamp(1, n_envs.max(1));
         let per = n_envs.div_ceil(threads);
@@ -236,7 +238,7 @@ impl Batch {
             let n = per.min(n_envs - env0);
             let agents = n * usvs;
             let worlds = (0..n)
-                .map(|w| make(episode_seed(seed, (env0 + w) as u64, 0)))
+                .map(|w| make(env0 + w, episode_seed(seed, (env0 + w) as u64, 0)))
                 .collect();
             chunks.push(Mutex::new(Chunk {
                 worlds,

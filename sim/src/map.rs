@@ -52,7 +52,7 @@ use grid::{Grid, L_ALL, L_BOUNDARY, L_OBSTACLES};
 /// 16 m: a 200 m radar ray crosses ~13-25 cells, a typical cell holds 0-4 edges, and
 /// the whole grid of a 2 x 1.5 km port is ~12 000 cells (a few hundred kB). Long empty
 /// stretches are skipped in blocks, so smaller cells mostly cost memory.
-pub const GRID_CELL_M: f64 = 96.0;
+pub const GRID_CELL_M: f64 = 64.0;
 
 /// Names accepted by [`builtin`] (each file stem is accepted too).
 pub const BUILTIN_NAMES: [&str; 3] = ["los_angeles", "singapore", "rotterdam"];

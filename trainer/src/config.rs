@@ -76,6 +76,10 @@ pub struct TrainConfig {
     pub advance_window: usize,
     /// Episode budget per curriculum stage (1a, 1b, 2a, 2b; the last stage runs to the end).
     pub stage_episode_budget: [u64; 4],
+    /// Fraction of the worlds that, once the curriculum reaches its last stage, keep
+    /// running the earlier stages' hardest sub-stages (2b, 1b in turn), so the shared
+    /// policy does not forget them (rehearsal). 0 disables.
+    pub rehearsal: f64,
     /// Updates between checkpoints.
     pub checkpoint_every: u64,
     /// Reward weights and variant.
@@ -112,6 +116,7 @@ impl Default for TrainConfig {
             advance_success: 0.8,
             advance_window: 100,
             stage_episode_budget: [2000, 2000, 3000, 3000],
+            rehearsal: 0.25,
             checkpoint_every: 10,
             reward: RewardConfig::default(),
         }
@@ -161,6 +166,9 @@ impl TrainConfig {
         }
         if !(0.0..=1.0).contains(&self.advance_success) || self.advance_window == 0 {
             return bad("advance_success must be in [0, 1] and advance_window positive");
+        }
+        if !(0.0..1.0).contains(&self.rehearsal) {
+            return bad("rehearsal must be in [0, 1)");
         }
         if self.curriculum != Curriculum::Staged
             && portpilot_sim::stage::by_name(&self.fixed_stage).is_none()

@@ -204,6 +204,44 @@ impl Run {
         Ok(m)
     }
 
+    /// The worlds of a stage; in the curriculum's last stage a `rehearsal` share of them
+    /// runs the earlier stages' hardest sub-stages.
+    fn batch_for(&mut self, st: &'static portpilot_sim::stage::Stage) -> Result<Batch> {
+        let n_rehearse = if self.cfg.curriculum == crate::config::Curriculum::Staged
+            && self.state.scheduler.is_last()
+        {
+            (self.cfg.rehearsal * self.cfg.n_envs as f64).round() as usize
+        } else {
+            0
+        };
+        let earlier: Vec<&'static portpilot_sim::stage::Stage> = REHEARSED
+            .iter()
+            .filter_map(|n| portpilot_sim::stage::by_name(n))
+            .collect();
+        let mut plan = Vec::with_capacity(self.cfg.n_envs);
+        for e in 0..self.cfg.n_envs {
+            let s = if e < n_rehearse {
+                earlier.get(e % earlier.len().max(1)).copied().unwrap_or(st)
+            } else {
+                st
+            };
+            plan.push((s, self.map(&s.map)?));
+        }
+        let usvs = plan.iter().map(|(s, _)| s.usvs).max().unwrap_or(st.usvs);
+        let world = self.world.clone();
+        Ok(Batch::with_worlds(
+            usvs,
+            self.spec,
+            self.cfg.n_envs,
+            self.cfg.threads,
+            0,
+            |e, seed| {
+                let (s, m) = &plan[e];
+                portpilot_sim::world::World::new(s, Arc::clone(m), world.clone(), seed)
+            },
+        ))
+    }
+
     /// The current policy as a policy file.
     pub fn policy(&self) -> Policy {
         self.params.to_policy(
@@ -285,16 +323,7 @@ impl Run {
             if current.as_ref().is_none_or(|c| c.0 != stage_name) {
                 let st = portpilot_sim::stage::by_name(&stage_name)
                     .with_context(|| format!("unknown stage {stage_name}"))?;
-                let map = self.map(&st.map)?;
-                let batch = Batch::new(
-                    st,
-                    map,
-                    &self.world,
-                    self.spec,
-                    self.cfg.n_envs,
-                    self.cfg.threads,
-                    0,
-                );
+                let batch = self.batch_for(st)?;
                 let n = batch.n_agents();
                 let t = (self.cfg.buffer_size.div_ceil(n)).div_ceil(l) * l;
                 let rollout = Rollout::new(t, n, l, d.h);
@@ -511,6 +540,9 @@ impl Run {
         &self.params
     }
 }
+
+/// Stages the last curriculum stage rehearses, in turn.
+const REHEARSED: [&str; 2] = ["2b", "1b"];
 
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {

@@ -284,20 +284,29 @@ impl Seg {
     }
 }
 
+/// The ray/segment intersection as `(nt, nu, d)` with `d = |denominator| >= 0`: the ray
+/// meets the segment at `t = nt / d` metres along the unit direction `(dx, dy)` from
+/// `(ox, oy)`, at fraction `nu / d` of the segment, iff `nt >= 0` and `0 <= nu <= d`
+/// with `d > 0`. Lets the hot loop reject or order candidates without dividing.
+#[inline(always)]
+pub(crate) fn ray_segment_parts(ox: f64, oy: f64, dx: f64, dy: f64, s: &Seg) -> (f64, f64, f64) {
+    let denom = dx * s.ey - dy * s.ex;
+    let sign = if denom < 0.0 { -1.0 } else { 1.0 };
+    let (wx, wy) = (s.ax - ox, s.ay - oy);
+    let nt = (wx * s.ey - wy * s.ex) * sign;
+    let nu = (wx * dy - wy * dx) * sign;
+    (nt, nu, denom * sign)
+}
+
 /// Ray parameter `t >= 0` (metres along the unit direction `(dx, dy)` from `(ox, oy)`)
 /// of the first point of segment `s`, or `+inf` on a miss. A ray parallel to the
 /// segment misses it (a collinear graze has no well-defined first point that matters
 /// for ranging: the adjacent edges of the polygon report it).
 #[inline(always)]
 pub(crate) fn ray_segment(ox: f64, oy: f64, dx: f64, dy: f64, s: &Seg) -> f64 {
-    // Branch-free: a parallel ray divides by zero, and the infinities or NaNs that
-    // follow fail the range test.
-    let inv = 1.0 / (dx * s.ey - dy * s.ex);
-    let (wx, wy) = (s.ax - ox, s.ay - oy);
-    let t = (wx * s.ey - wy * s.ex) * inv;
-    let u = (wx * dy - wy * dx) * inv;
-    if t >= 0.0 && u >= 0.0 && u <= 1.0 {
-        t
+    let (nt, nu, d) = ray_segment_parts(ox, oy, dx, dy, s);
+    if d > 0.0 && nt >= 0.0 && nu >= 0.0 && nu <= d {
+        nt / d
     } else {
         f64::INFINITY
     }

@@ -24,7 +24,7 @@
 //! change the answer.
 
 use super::geom::{
-    Aabb, Circle, Polygon, Seg, cross3, point_box_distance, ray_circle, ray_segment,
+    Aabb, Circle, Polygon, Seg, cross3, point_box_distance, ray_circle, ray_segment_parts,
     segment_meets_box,
 };
 
@@ -500,11 +500,12 @@ impl Grid {
         (self.nx, self.ny, self.cs)
     }
 
-    /// Distance along the ray to the first primitive of `layer`, or `max_range`.
+    /// Distance along the ray to the first primitive of layer `LAYER`, or `max_range`.
     ///
-    /// Hot path: no allocation, no libm call, one square root and three divisions per
-    /// ray, then per cell one table load and, in non-empty cells, the primitive tests.
-    /// Monomorphised per layer so the layer tests fold away.
+    /// Hot path: no allocation, no libm call, two divisions per ray (three square
+    /// roots and divisions more for a non-unit direction), then per cell one byte of
+    /// `skip` and, in non-empty cells, the primitive tests. Monomorphised per layer so
+    /// the layer tests fold away.
     pub fn raycast<const LAYER: usize>(
         &self,
         ox: f64,
@@ -513,7 +514,6 @@ impl Grid {
         dir_y: f64,
         max_range: f64,
     ) -> f64 {
-        let layer = LAYER;
         let len2 = dir_x * dir_x + dir_y * dir_y;
         // Written so NaN inputs take the early return too.
         if !(len2 > 0.0 && len2.is_finite() && ox.is_finite() && oy.is_finite() && max_range > 0.0)
@@ -532,8 +532,6 @@ impl Grid {
         // Origin in grid-local metres.
         let (lx, ly) = (ox - self.x0, oy - self.y0);
         let (gw, gh) = (self.nx as f64 * cs, self.ny as f64 * cs);
-        let inv_dx = if dx != 0.0 { 1.0 / dx } else { 0.0 };
-        let inv_dy = if dy != 0.0 { 1.0 / dy } else { 0.0 };
 
         // Start cell; a ray from outside is first clipped to the grid box (nothing
         // exists outside it).
@@ -544,19 +542,14 @@ impl Grid {
             )
         } else {
             let (mut t0, mut t1) = (0.0_f64, max_range);
-            if dx != 0.0 {
-                let (a, b) = (-lx * inv_dx, (gw - lx) * inv_dx);
-                t0 = t0.max(a.min(b));
-                t1 = t1.min(a.max(b));
-            } else if lx < 0.0 || lx > gw {
-                return max_range;
-            }
-            if dy != 0.0 {
-                let (a, b) = (-ly * inv_dy, (gh - ly) * inv_dy);
-                t0 = t0.max(a.min(b));
-                t1 = t1.min(a.max(b));
-            } else if ly < 0.0 || ly > gh {
-                return max_range;
+            for (l, d, g) in [(lx, dx, gw), (ly, dy, gh)] {
+                if d != 0.0 {
+                    let (a, b) = (-l / d, (g - l) / d);
+                    t0 = t0.max(a.min(b));
+                    t1 = t1.min(a.max(b));
+                } else if l < 0.0 || l > g {
+                    return max_range;
+                }
             }
             if t0 > t1 {
                 return max_range;
@@ -567,45 +560,19 @@ impl Grid {
             )
         };
 
-        let step_x: isize = if dx > 0.0 {
-            1
-        } else if dx < 0.0 {
-            -1
-        } else {
-            0
-        };
-        let step_y: isize = if dy > 0.0 {
-            1
-        } else if dy < 0.0 {
-            -1
-        } else {
-            0
-        };
+        // The walk treats an axis-parallel ray as crossing the other axis at a tiny
+        // positive slope: its crossings of that axis then lie beyond any range, which
+        // removes every zero-direction special case from the loop.
+        const TINY: f64 = 1e-300;
+        let inv_dx = 1.0 / if dx == 0.0 { TINY } else { dx };
+        let inv_dy = 1.0 / if dy == 0.0 { TINY } else { dy };
+        let (step_x, up_x): (isize, isize) = if inv_dx > 0.0 { (1, 1) } else { (-1, 0) };
+        let (step_y, up_y): (isize, isize) = if inv_dy > 0.0 { (1, 1) } else { (-1, 0) };
         // Ray parameter where the ray leaves column `ix` / row `iy`.
-        let x_exit = |ix: isize| -> f64 {
-            if step_x == 0 {
-                f64::INFINITY
-            } else {
-                ((ix + isize::from(step_x > 0)) as f64 * cs - lx) * inv_dx
-            }
-        };
-        let y_exit = |iy: isize| -> f64 {
-            if step_y == 0 {
-                f64::INFINITY
-            } else {
-                ((iy + isize::from(step_y > 0)) as f64 * cs - ly) * inv_dy
-            }
-        };
-        let delta_x = if step_x == 0 {
-            f64::INFINITY
-        } else {
-            cs * inv_dx.abs()
-        };
-        let delta_y = if step_y == 0 {
-            f64::INFINITY
-        } else {
-            cs * inv_dy.abs()
-        };
+        let x_exit = |ix: isize| ((ix + up_x) as f64 * cs - lx) * inv_dx;
+        let y_exit = |iy: isize| ((iy + up_y) as f64 * cs - ly) * inv_dy;
+        let delta_x = cs * inv_dx.abs();
+        let delta_y = cs * inv_dy.abs();
         let mut tmax_x = x_exit(ix);
         let mut tmax_y = y_exit(iy);
         let mut best = f64::INFINITY;
@@ -616,20 +583,19 @@ impl Grid {
             let skip = skip_table[c];
             if skip == 0 {
                 let cell = &self.cells[c];
-                let (a, b) = cell.edges(layer);
+                let (a, b) = cell.edges(LAYER);
                 for s in &self.prims[a..b] {
-                    let t = ray_segment(ox, oy, dx, dy, s);
-                    if t < best {
-                        best = t;
+                    // Divide only for a closer hit (`nt / d < best`; d = 0 fails it).
+                    let (nt, nu, d) = ray_segment_parts(ox, oy, dx, dy, s);
+                    if nt >= 0.0 && nu >= 0.0 && nu <= d && nt < best * d {
+                        best = nt / d;
                     }
                 }
                 if LAYER != L_BOUNDARY {
                     let (a, b) = cell.discs();
                     for p in &self.prims[a..b] {
                         let t = ray_circle(ox, oy, dx, dy, &disc_of(p));
-                        if t < best {
-                            best = t;
-                        }
+                        best = if t < best { t } else { best };
                     }
                 }
             } else if skip >= 3 {
@@ -650,19 +616,16 @@ impl Grid {
                     let col = (lx + dx * tj) * self.inv_cs;
                     ix = (col.max(-1.0) as isize).clamp(ix - r, ix + r);
                 }
-                if ix < 0 || ix >= nx || iy < 0 || iy >= ny {
-                    return best.min(max_range);
+                if (ix as usize) >= self.nx || (iy as usize) >= self.ny {
+                    return if best < max_range { best } else { max_range };
                 }
                 tmax_x = x_exit(ix);
                 tmax_y = y_exit(iy);
                 continue;
             }
-            let t_exit = tmax_x.min(tmax_y);
-            if best <= t_exit {
-                return best.min(max_range);
-            }
-            if t_exit >= max_range {
-                return max_range;
+            let t_exit = if tmax_x < tmax_y { tmax_x } else { tmax_y };
+            if best <= t_exit || t_exit >= max_range {
+                return if best < max_range { best } else { max_range };
             }
             // Branch-free step to the next cell (the choice is data-dependent and would
             // be mispredicted on diagonal rays).
@@ -672,7 +635,7 @@ impl Grid {
             tmax_x += if along_x { delta_x } else { 0.0 };
             tmax_y += if along_x { 0.0 } else { delta_y };
             if (ix as usize) >= self.nx || (iy as usize) >= self.ny {
-                return best.min(max_range);
+                return if best < max_range { best } else { max_range };
             }
         }
     }

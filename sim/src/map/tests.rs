@@ -860,7 +860,11 @@ fn radar_sweep(m: &Map, x: f64, y: f64, psi: f64, table: &[(f64, f64); 44]) -> f
 }
 
 /// Best-of-`rounds` mean time of `f` over `poses`, ns per call.
-fn time_per_pose(poses: &[(f64, f64, f64)], rounds: usize, mut f: impl FnMut(f64, f64, f64) -> f64) -> f64 {
+fn time_per_pose(
+    poses: &[(f64, f64, f64)],
+    rounds: usize,
+    mut f: impl FnMut(f64, f64, f64) -> f64,
+) -> f64 {
     let mut sink = 0.0;
     let mut best = f64::INFINITY;
     for _ in 0..rounds {
@@ -886,11 +890,19 @@ fn time_per_pose(poses: &[(f64, f64, f64)], rounds: usize, mut f: impl FnMut(f64
 fn bench_radar_sweep_rotterdam() {
     let mut table = [(0.0, 0.0); 44];
     for (k, t) in table.iter_mut().enumerate() {
-        let deg = if k < 36 { k as f64 * 10.0 } else { (k - 36) as f64 * 45.0 };
+        let deg = if k < 36 {
+            k as f64 * 10.0
+        } else {
+            (k - 36) as f64 * 45.0
+        };
         *t = deg.to_radians().sin_cos();
     }
-    for name in ["rotterdam", "singapore", "los_angeles"] {
-        let m = load(name);
+    for name in ["rotterdam", "singapore", "los_angeles", "square"] {
+        let m = if name == "square" {
+            square()
+        } else {
+            load(name)
+        };
         let poses = random_poses(&m, 4096, 99);
         let cold = time_per_pose(&poses, 15, |x, y, p| radar_sweep(&m, x, y, p, &table));
         // 24 vessels advancing 1 m per tick along slowly turning headings.
@@ -919,28 +931,40 @@ fn bench_radar_sweep_rotterdam() {
 #[ignore]
 fn bench_breakdown() {
     for name in ["rotterdam", "singapore", "los_angeles"] {
-    let m = load(name);
-    let e = m.extent();
-    let mut rng = Pcg64::seed_from_u64(99);
-    let mut rays = Vec::new();
-    while rays.len() < 20000 {
-        let (x, y) = (uniform(&mut rng, e.min_x, e.max_x), uniform(&mut rng, e.min_y, e.max_y));
-        if m.is_navigable(x, y) {
-            let a: f64 = uniform(&mut rng, -3.0, 3.0);
-            rays.push((x, y, a.cos(), a.sin()));
-        }
-    }
-    for (label, layers, range) in [("all1", Layers::ALL, 1.0), ("all10", Layers::ALL, 10.0), ("all50", Layers::ALL, 50.0), ("all200", Layers::ALL, 200.0), ("bnd100", Layers::BOUNDARY, 100.0)] {
-        let mut best = f64::INFINITY;
-        let mut acc = 0.0;
-        for _ in 0..5 {
-            let t = std::time::Instant::now();
-            for &(x, y, dx, dy) in &rays {
-                acc += m.raycast(x, y, dx, dy, range, layers);
+        let m = load(name);
+        let e = m.extent();
+        let mut rng = Pcg64::seed_from_u64(99);
+        let mut rays = Vec::new();
+        while rays.len() < 20000 {
+            let (x, y) = (
+                uniform(&mut rng, e.min_x, e.max_x),
+                uniform(&mut rng, e.min_y, e.max_y),
+            );
+            if m.is_navigable(x, y) {
+                let a: f64 = uniform(&mut rng, -3.0, 3.0);
+                rays.push((x, y, a.cos(), a.sin()));
             }
-            best = best.min(t.elapsed().as_nanos() as f64 / rays.len() as f64);
         }
-        println!("{name} {label}: {best:.1} ns/ray, mean range {:.1}", acc / 5.0 / rays.len() as f64);
-    }
+        for (label, layers, range) in [
+            ("all1", Layers::ALL, 1.0),
+            ("all10", Layers::ALL, 10.0),
+            ("all50", Layers::ALL, 50.0),
+            ("all200", Layers::ALL, 200.0),
+            ("bnd100", Layers::BOUNDARY, 100.0),
+        ] {
+            let mut best = f64::INFINITY;
+            let mut acc = 0.0;
+            for _ in 0..5 {
+                let t = std::time::Instant::now();
+                for &(x, y, dx, dy) in &rays {
+                    acc += m.raycast(x, y, dx, dy, range, layers);
+                }
+                best = best.min(t.elapsed().as_nanos() as f64 / rays.len() as f64);
+            }
+            println!(
+                "{name} {label}: {best:.1} ns/ray, mean range {:.1}",
+                acc / 5.0 / rays.len() as f64
+            );
+        }
     }
 }

@@ -49,9 +49,13 @@ use grid::{Grid, L_ALL, L_BOUNDARY, L_OBSTACLES};
 
 /// Grid cell size of the query acceleration structure, m.
 ///
-/// 16 m: a 200 m radar ray crosses ~13-25 cells, a typical cell holds 0-4 edges, and
-/// the whole grid of a 2 x 1.5 km port is ~12 000 cells (a few hundred kB). Long empty
-/// stretches are skipped in blocks, so smaller cells mostly cost memory.
+/// 64 m, chosen by measurement (the ignored `bench_radar_sweep_rotterdam` test): a
+/// ray's cost is dominated by its fixed setup and by the cells it walks, not by the
+/// exact primitive tests, so cells that hold a whole channel bank with its buoys (a
+/// few to a few tens of edges and discs) beat 10-20 m cells by ~30 % on a radar sweep
+/// while the point queries stay below ~100 ns. Each layer's `skip` table is then one
+/// byte per cell (about 1 kB for a 2 x 1.5 km port), and long empty stretches are
+/// still crossed in blocks.
 pub const GRID_CELL_M: f64 = 64.0;
 
 /// Names accepted by [`builtin`] (each file stem is accepted too).

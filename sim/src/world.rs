@@ -21,6 +21,9 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use std::sync::Arc;
 
+/// Physics sub-steps between evaluations of the disturbance loads.
+const DISTURBANCE_EVERY: u32 = 2;
+
 /// Decision tick, s.
 pub const DT: f64 = TICK_PERIOD_S as f64;
 
@@ -595,9 +598,15 @@ impl World {
                 yaw_rate: 0.0,
                 surge: 0.0,
             });
+            let mut env = crate::vessel::EnvForces::ZERO;
             for s in 0..PHYSICS_SUBSTEPS {
-                let t = t0 + f64::from(s) * dt_sub;
-                let env = self.disturbance.forces(t, &u.state, &self.cfg.vessel);
+                // Disturbance loads are sampled at 10 Hz (every other 0.05 s sub-step):
+                // gusts (8 s time constant) and the wave-drift envelope (periods of
+                // several wave periods) are smooth on that scale.
+                if s % DISTURBANCE_EVERY == 0 {
+                    let t = t0 + f64::from(s) * dt_sub;
+                    env = self.disturbance.forces(t, &u.state, &self.cfg.vessel);
+                }
                 vessel::step(
                     &self.cfg.vessel,
                     &mut u.ctrl,

@@ -128,7 +128,7 @@ impl Checkpoint {
         let n = u64_at(o).ok_or(bad("short"))? as usize;
         let np = u64_at(o + 8).ok_or(bad("short"))? as usize;
         let data = body.get(o + 16..).ok_or(bad("short"))?;
-        if data.len() != 4 * n || np > n || (n - np) % 2 != 0 {
+        if data.len() != 4 * n || np > n || !(n - np).is_multiple_of(2) {
             return Err(bad("data length"));
         }
         let vals: Vec<f32> = data

@@ -173,6 +173,7 @@ pub struct MinibatchData<'a> {
 
 /// The PPO loss of a minibatch given the network's outputs, and its gradients with
 /// respect to the means `d_mean [L, B, A]`, values `d_value [L, B]` and `d_log_std [A]`.
+#[allow(clippy::too_many_arguments)] // outputs and gradients, each its own buffer
 pub fn ppo_loss(
     cfg: &LossConfig,
     mb: &MinibatchData<'_>,

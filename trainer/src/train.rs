@@ -493,7 +493,7 @@ impl Run {
             }
             // 6. Checkpoint.
             self.state.elapsed_s = elapsed0 + sitting.elapsed().as_secs_f64();
-            if self.state.updates % self.cfg.checkpoint_every.max(1) == 0 {
+            if self.state.updates.is_multiple_of(self.cfg.checkpoint_every.max(1)) {
                 let tc = Instant::now();
                 self.checkpoint()?;
                 self.time.other_s += tc.elapsed().as_secs_f64();
@@ -542,7 +542,7 @@ impl Run {
 }
 
 /// Stages the last curriculum stage rehearses, in turn.
-const REHEARSED: [&str; 2] = ["2b", "1b"];
+const REHEARSED: [&str; 3] = ["2b", "2b", "1b"];
 
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {

@@ -32,9 +32,9 @@ fn out_dir(name: &str) -> PathBuf {
     d
 }
 
-fn opts(out: &PathBuf, resume: bool, max: Option<u64>) -> RunOptions {
+fn opts(out: &std::path::Path, resume: bool, max: Option<u64>) -> RunOptions {
     RunOptions {
-        out: out.clone(),
+        out: out.to_path_buf(),
         resume,
         command: "test".into(),
         max_updates_this_sitting: max,

@@ -204,11 +204,11 @@ impl Map {
             if !l.points.iter().flatten().all(|v| v.is_finite()) {
                 return Err(MapError::NonFinite { element: el });
             }
-            for w in l.points.windows(2) {
+            for (k, w) in l.points.windows(2).enumerate() {
                 if w[0] == w[1] {
                     return Err(MapError::RepeatedVertex {
                         element: el,
-                        index: l.points.windows(2).position(|v| v[0] == v[1]).unwrap_or(0) + 1,
+                        index: k + 1,
                     });
                 }
                 if segment_meets_outline(w[0], w[1], &bounds) || !bounds.contains(w[0][0], w[0][1])

@@ -301,8 +301,9 @@ pub(crate) fn ray_segment_parts(ox: f64, oy: f64, dx: f64, dy: f64, s: &Seg) -> 
 /// Ray parameter `t >= 0` (metres along the unit direction `(dx, dy)` from `(ox, oy)`)
 /// of the first point of segment `s`, or `+inf` on a miss. A ray parallel to the
 /// segment misses it (a collinear graze has no well-defined first point that matters
-/// for ranging: the adjacent edges of the polygon report it).
-#[inline(always)]
+/// for ranging: the adjacent edges of the polygon report it). The grid's ray walk
+/// inlines the same arithmetic; this is the reference the tests hold it to.
+#[cfg(test)]
 pub(crate) fn ray_segment(ox: f64, oy: f64, dx: f64, dy: f64, s: &Seg) -> f64 {
     let (nt, nu, d) = ray_segment_parts(ox, oy, dx, dy, s);
     if d > 0.0 && nt >= 0.0 && nu >= 0.0 && nu <= d {

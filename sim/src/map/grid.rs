@@ -490,11 +490,6 @@ impl Grid {
         }
     }
 
-    /// Stored primitive copies.
-    pub fn prim_count(&self) -> usize {
-        self.prims.len()
-    }
-
     /// Number of cells `(nx, ny)` and the cell size, m.
     pub fn dims(&self) -> (usize, usize, f64) {
         (self.nx, self.ny, self.cs)

@@ -292,7 +292,6 @@ fn builtin_map_summary() {
             .filter(|o| matches!(o.shape, Shape::Circle(_)))
             .count();
         let (nx, ny, cs) = m.grid_dims();
-        println!("prims {}", m.grid.prim_count());
         println!(
             "{name}: {:.0} x {:.0} m, origin ({}, {}), {} land polygons ({} vertices), \
              {} obstacles ({} discs, {} polygons), {} zones, {} routes, {} lanes, grid {nx}x{ny} of {cs} m",
@@ -378,11 +377,18 @@ fn raycast_misses_and_max_range() {
 #[test]
 fn raycast_ignores_an_edge_behind_its_origin_in_the_same_cell() {
     let m = square();
-    // 3 m east of the block's east face x = 200, in the same grid cell as that face.
-    let got = m.raycast(203.0, 0.0, 1.0, 0.0, 1000.0, Layers::BOUNDARY);
-    assert!((got - 297.0).abs() < 1e-9, "{got}");
-    let got = m.raycast(203.0, 0.0, -1.0, 0.0, 1000.0, Layers::BOUNDARY);
-    assert!((got - 3.0).abs() < 1e-9, "{got}");
+    // 0.5 m east of the block's east face x = 200, in the same grid cell as that face
+    // (the grid starts one cell west of the westmost geometry).
+    let (_, _, cs) = m.grid_dims();
+    let x0 = m.extent().min_x - cs;
+    assert_eq!(((200.0 - x0) / cs).floor(), ((200.5 - x0) / cs).floor());
+    let got = m.raycast(200.5, 0.0, 1.0, 0.0, 1000.0, Layers::BOUNDARY);
+    assert!((got - 299.5).abs() < 1e-9, "{got}");
+    let got = m.raycast(200.5, 0.0, -1.0, 0.0, 1000.0, Layers::BOUNDARY);
+    assert!((got - 0.5).abs() < 1e-9, "{got}");
+    let a = 30.0_f64.to_radians();
+    let got = m.raycast(200.5, 0.0, -a.cos(), a.sin(), 1000.0, Layers::BOUNDARY);
+    assert!((got - 0.5 / a.cos()).abs() < 1e-9, "{got}");
     // From inside the block the ray reports the face it leaves through.
     let got = m.raycast(150.0, 0.0, 1.0, 0.0, 1000.0, Layers::BOUNDARY);
     assert!((got - 50.0).abs() < 1e-9, "{got}");
@@ -449,6 +455,66 @@ fn grid_raycast_equals_brute_force_on_every_builtin_map() {
                 );
             }
             assert!(worst < 1e-6);
+        }
+    }
+}
+
+/// The same map with its query grid rebuilt at another cell size.
+fn with_cell_size(m: &Map, cs: f64) -> Map {
+    let land: Vec<Polygon> = m.land().iter().map(|l| l.polygon.clone()).collect();
+    let mut polys = Vec::new();
+    let mut circles = Vec::new();
+    for o in m.obstacles() {
+        match &o.shape {
+            Shape::Circle(c) => circles.push(*c),
+            Shape::Polygon(p) => polys.push(p.clone()),
+        }
+    }
+    let mut out = m.clone();
+    out.grid = grid::Grid::build(m.bounds(), &land, &polys, &circles, cs);
+    out
+}
+
+#[test]
+fn grid_queries_agree_with_brute_force_at_any_cell_size() {
+    for base in [square(), load("rotterdam")] {
+        let prims = all_primitives(&base, Layers::ALL);
+        let boundary = all_primitives(&base, Layers::BOUNDARY);
+        for cs in [3.0, 10.0, 16.0, 37.5, 150.0, 5000.0] {
+            let m = with_cell_size(&base, cs);
+            let e = m.extent();
+            let mut rng = Pcg64::seed_from_u64(cs.to_bits());
+            for i in 0..2000 {
+                let o = (
+                    uniform(&mut rng, e.min_x - 50.0, e.max_x + 50.0),
+                    uniform(&mut rng, e.min_y - 50.0, e.max_y + 50.0),
+                );
+                let a = uniform(&mut rng, -3.2, 3.2);
+                let d = (a.cos(), a.sin());
+                let r = [100.0, 200.0, 2500.0][i % 3];
+                let (g, b) = (
+                    m.raycast(o.0, o.1, d.0, d.1, r, Layers::ALL),
+                    brute_raycast(&prims, o, d, r),
+                );
+                assert!((g - b).abs() < 1e-6, "cs {cs} ray {o:?} {d:?}: {g} vs {b}");
+                let (g, b) = (
+                    m.raycast(o.0, o.1, d.0, d.1, r, Layers::BOUNDARY),
+                    brute_raycast(&boundary, o, d, r),
+                );
+                assert!((g - b).abs() < 1e-6, "cs {cs} ray {o:?} {d:?}: {g} vs {b}");
+                let near = brute_nearest(&prims, o.0, o.1);
+                if near > 1e-6 {
+                    let nav = brute_navigable(&m, o.0, o.1);
+                    assert_eq!(m.is_navigable(o.0, o.1), nav, "cs {cs} point {o:?}");
+                    if nav {
+                        let c = m.clearance(o.0, o.1, 120.0);
+                        assert!(
+                            (c - near.min(120.0)).abs() < 1e-9,
+                            "cs {cs} {o:?}: {c} vs {near}"
+                        );
+                    }
+                }
+            }
         }
     }
 }
@@ -811,6 +877,27 @@ fn polygons_are_stored_counter_clockwise_and_closing_vertices_dropped() {
     assert!(!m.is_navigable(150.0, 0.0) && m.is_navigable(250.0, 0.0));
 }
 
+/// The example in the file-format documentation is a valid map.
+#[test]
+fn the_documented_example_map_loads() {
+    let doc = include_str!("spec.rs");
+    let body: String = doc
+        .lines()
+        .filter_map(|l| l.strip_prefix("//!"))
+        .skip_while(|l| l.trim() != "```toml")
+        .skip(1)
+        .take_while(|l| l.trim() != "```")
+        .map(|l| format!("{}\n", l.strip_prefix(' ').unwrap_or(l)))
+        .collect();
+    assert!(body.contains("[bounds]"), "{body}");
+    let m = match from_toml_str(&body) {
+        Ok(m) => m,
+        Err(e) => panic!("{e}\n{body}"),
+    };
+    assert_eq!(m.obstacles().len(), 7);
+    assert_eq!(m.routes().len(), 1);
+}
+
 #[test]
 fn a_spec_round_trips_through_toml() {
     let spec = parse_spec(SQUARE).unwrap();
@@ -897,15 +984,12 @@ fn bench_radar_sweep_rotterdam() {
         };
         *t = deg.to_radians().sin_cos();
     }
-    for name in ["rotterdam", "singapore", "los_angeles", "square"] {
-        let m = if name == "square" {
-            square()
-        } else {
-            load(name)
-        };
+    for name in ["rotterdam", "singapore", "los_angeles"] {
+        let m = load(name);
         let poses = random_poses(&m, 4096, 99);
         let cold = time_per_pose(&poses, 15, |x, y, p| radar_sweep(&m, x, y, p, &table));
-        // 24 vessels advancing 1 m per tick along slowly turning headings.
+        // 24 vessels advancing 1 m per tick along slowly turning headings (poses that
+        // would be on land are dropped).
         let fleet: Vec<_> = (0..170)
             .flat_map(|k| {
                 poses[..24].iter().map(move |&(x, y, p)| {
@@ -914,6 +998,7 @@ fn bench_radar_sweep_rotterdam() {
                     (x + s * psi.cos(), y + s * psi.sin(), psi)
                 })
             })
+            .filter(|&(x, y, _)| m.is_navigable(x, y))
             .collect();
         let warm = time_per_pose(&fleet, 15, |x, y, p| radar_sweep(&m, x, y, p, &table));
         let clear = time_per_pose(&poses, 15, |x, y, _| m.clearance(x, y, 50.0));
@@ -924,47 +1009,5 @@ fn bench_radar_sweep_rotterdam() {
             "{name}: radar sweep (36 x 200 m + 8 x 100 m) {cold:.0} ns cold, {warm:.0} ns fleet; \
              clearance(50 m) {clear:.0} ns; collides {coll:.0} ns"
         );
-    }
-}
-
-#[test]
-#[ignore]
-fn bench_breakdown() {
-    for name in ["rotterdam", "singapore", "los_angeles"] {
-        let m = load(name);
-        let e = m.extent();
-        let mut rng = Pcg64::seed_from_u64(99);
-        let mut rays = Vec::new();
-        while rays.len() < 20000 {
-            let (x, y) = (
-                uniform(&mut rng, e.min_x, e.max_x),
-                uniform(&mut rng, e.min_y, e.max_y),
-            );
-            if m.is_navigable(x, y) {
-                let a: f64 = uniform(&mut rng, -3.0, 3.0);
-                rays.push((x, y, a.cos(), a.sin()));
-            }
-        }
-        for (label, layers, range) in [
-            ("all1", Layers::ALL, 1.0),
-            ("all10", Layers::ALL, 10.0),
-            ("all50", Layers::ALL, 50.0),
-            ("all200", Layers::ALL, 200.0),
-            ("bnd100", Layers::BOUNDARY, 100.0),
-        ] {
-            let mut best = f64::INFINITY;
-            let mut acc = 0.0;
-            for _ in 0..5 {
-                let t = std::time::Instant::now();
-                for &(x, y, dx, dy) in &rays {
-                    acc += m.raycast(x, y, dx, dy, range, layers);
-                }
-                best = best.min(t.elapsed().as_nanos() as f64 / rays.len() as f64);
-            }
-            println!(
-                "{name} {label}: {best:.1} ns/ray, mean range {:.1}",
-                acc / 5.0 / rays.len() as f64
-            );
-        }
     }
 }

@@ -276,6 +276,23 @@ impl Run {
         std::fs::create_dir_all(&self.opts.out)
             .with_context(|| format!("creating {}", self.opts.out.display()))?;
         let metrics_path = self.opts.out.join("metrics.csv");
+        // A resumed run drops the rows logged after its checkpoint: they are redone.
+        if let Ok(old) = std::fs::read_to_string(&metrics_path) {
+            let done = self.state.updates;
+            let kept: String = old
+                .lines()
+                .enumerate()
+                .filter(|(i, l)| {
+                    *i == 0
+                        || l.split(',')
+                            .next()
+                            .and_then(|u| u.parse::<u64>().ok())
+                            .is_some_and(|u| u <= done)
+                })
+                .map(|(_, l)| format!("{l}\n"))
+                .collect();
+            checkpoint::write_atomic(&metrics_path, kept.as_bytes())?;
+        }
         let mut metrics = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -493,7 +510,11 @@ impl Run {
             }
             // 6. Checkpoint.
             self.state.elapsed_s = elapsed0 + sitting.elapsed().as_secs_f64();
-            if self.state.updates.is_multiple_of(self.cfg.checkpoint_every.max(1)) {
+            if self
+                .state
+                .updates
+                .is_multiple_of(self.cfg.checkpoint_every.max(1))
+            {
                 let tc = Instant::now();
                 self.checkpoint()?;
                 self.time.other_s += tc.elapsed().as_secs_f64();

@@ -77,7 +77,7 @@ pub struct TrainConfig {
     /// Episode budget per curriculum stage (1a, 1b, 2a, 2b; the last stage runs to the end).
     pub stage_episode_budget: [u64; 4],
     /// Fraction of the worlds that, once the curriculum reaches its last stage, keep
-    /// running the earlier stages' hardest sub-stages (2b, 2b, 1b in turn), so the shared
+    /// running the earlier stages' hardest sub-stages (2b, 1b in turn), so the shared
     /// policy does not forget them (rehearsal). 0 disables.
     pub rehearsal: f64,
     /// Updates between checkpoints.

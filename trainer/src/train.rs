@@ -563,7 +563,7 @@ impl Run {
 }
 
 /// Stages the last curriculum stage rehearses, in turn.
-const REHEARSED: [&str; 3] = ["2b", "2b", "1b"];
+const REHEARSED: [&str; 2] = ["2b", "1b"];
 
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {

@@ -4,6 +4,17 @@
 //! Architecture invariant: the library core never allocates, blocks, panics or does I/O
 //! after construction; the geometry here is shared with the simulator, which calls it
 //! rather than keeping a copy.
+//!
+//! # Code map
+//!
+//! * [`autopilot`]: [`Autopilot`] — construction (policy loading, configuration) and the
+//!   tick: decode -> failsafe -> observe -> LSTM step -> shield -> command.
+//! * [`policy`]: policy-file loading and the golden-vector self-test; [`LoadError`].
+//! * [`lstm`]: the batch-1, single-step network ([`lstm::Network`]).
+//! * [`failsafe`]: the failsafe state machine with an injected clock.
+//! * [`shield`]: the ship-domain / obstacle shield over a short prediction horizon.
+//! * [`domain`], [`colreg`]: ship domain and COLREG encounter geometry (also used by the
+//!   simulator).
 
 #![cfg_attr(
     not(test),
@@ -15,5 +26,13 @@
     )
 )]
 
+pub mod autopilot;
 pub mod colreg;
 pub mod domain;
+pub mod failsafe;
+pub mod lstm;
+pub mod policy;
+pub mod shield;
+
+pub use autopilot::{Autopilot, AutopilotConfig, FrameInput};
+pub use policy::LoadError;

@@ -22,7 +22,7 @@ use rand_pcg::Pcg64;
 use std::sync::Arc;
 
 /// Physics sub-steps between evaluations of the disturbance loads.
-const DISTURBANCE_EVERY: u32 = 2;
+const DISTURBANCE_EVERY: u32 = 5;
 
 /// Decision tick, s.
 pub const DT: f64 = TICK_PERIOD_S as f64;
@@ -600,7 +600,7 @@ impl World {
             });
             let mut env = crate::vessel::EnvForces::ZERO;
             for s in 0..PHYSICS_SUBSTEPS {
-                // Disturbance loads are sampled at 10 Hz (every other 0.05 s sub-step):
+                // Disturbance loads are sampled at 4 Hz (every fifth 0.05 s sub-step):
                 // gusts (8 s time constant) and the wave-drift envelope (periods of
                 // several wave periods) are smooth on that scale.
                 if s % DISTURBANCE_EVERY == 0 {

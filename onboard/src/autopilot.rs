@@ -1,0 +1,357 @@
+//! The autopilot tick: latest sensor bytes -> decode -> failsafe judgement -> observe ->
+//! LSTM step -> action scaling -> shield -> command. Invariant: [`Autopilot::new`]
+//! allocates everything; [`Autopilot::tick`] and [`Autopilot::tick_frame`] never
+//! allocate, block, panic or do I/O, and take the time as an argument (an injected
+//! clock), so a recorded input sequence replays to the same commands.
+//!
+//! # One tick
+//!
+//! 1. **Decode** the bytes received since the last tick (if any) into a preallocated
+//!    frame; a CRC failure, any other decoding failure (including another vessel's id)
+//!    and a field out of range are told apart for the failsafe's counters.
+//! 2. **Failsafe** ([`crate::failsafe`]): run the policy, hold the previous command, or
+//!    command the minimum-risk state.
+//! 3. On a run: `portpilot_protocol::observe` -> [`Network::step`] (after a reset when
+//!    the failsafe has just released: the policy restarts from a zero state, as at an
+//!    episode start) -> a non-finite output latches the failsafe (and resets the network,
+//!    whose state it has poisoned) -> `ActionSpec::to_demands` (clipped mean) ->
+//!    [`Shield::check`].
+//! 4. **Command**: `vessel_id`, `seq` (+1 per tick, from 1), `stamp_ns = now`,
+//!    `sensor_seq` (the last fresh frame's, 0 before the first), the demands, the mode
+//!    and its reasons.
+//!
+//! A held tick repeats the previous command's demands, mode and reasons (with a new
+//! `seq` and stamp): the shield already judged them against the newest frame there is.
+//!
+//! Tick timing is the caller's (the binary measures it on its own clock and reports it
+//! with [`Autopilot::record_timing`]), so the core itself never reads a clock.
+
+use crate::failsafe::{
+    Failsafe, FailsafeConfig, FrameEvent, MIN_RISK_SURGE, MIN_RISK_YAW_RATE, Verdict,
+};
+use crate::lstm::Network;
+use crate::policy::{GoldenReport, LoadError, from_policy, load_with_report};
+use crate::shield::{Shield, ShieldConfig, ShieldDecision};
+use portpilot_protocol::messages::{MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE};
+use portpilot_protocol::policy::{Policy, PolicyError};
+use portpilot_protocol::{
+    ActionSpec, Command, Mode, OBS_DIM, ObservationLayout, Reasons, SensorFrame, Status,
+    TICK_PERIOD_NS, WireError, WireMessage, observe,
+};
+
+/// Everything the autopilot is configured with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AutopilotConfig {
+    /// The vessel this autopilot commands; frames for another id are refused.
+    pub vessel_id: u32,
+    /// The decision period, ns; the policy file must have been trained at it.
+    /// Default [`TICK_PERIOD_NS`] (0.5 s).
+    pub tick_period_ns: u64,
+    /// Failsafe thresholds. Default [`FailsafeConfig::default`].
+    pub failsafe: FailsafeConfig,
+    /// Shield parameters. Default [`ShieldConfig::default`].
+    pub shield: ShieldConfig,
+    /// Whether the shield may override the policy (`false` only for comparisons such as
+    /// shielded-vs-unshielded studies). Default `true`.
+    pub shield_enabled: bool,
+}
+
+impl Default for AutopilotConfig {
+    fn default() -> Self {
+        Self {
+            vessel_id: 0,
+            tick_period_ns: TICK_PERIOD_NS,
+            failsafe: FailsafeConfig::default(),
+            shield: ShieldConfig::default(),
+            shield_enabled: true,
+        }
+    }
+}
+
+/// A tick's sensor input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameInput<'a> {
+    /// Nothing arrived since the last tick.
+    Nothing,
+    /// The latest message received since the last tick, as raw wire bytes.
+    Bytes(&'a [u8]),
+}
+
+/// The onboard autopilot (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Autopilot {
+    config: AutopilotConfig,
+    net: Network,
+    action: ActionSpec,
+    golden: GoldenReport,
+    failsafe: Failsafe,
+    shield: Shield,
+    /// Decode target of the incoming bytes (scratch; may be partly written on error).
+    rx: SensorFrame,
+    /// The last fresh frame, the one the policy and shield last ran on.
+    frame: SensorFrame,
+    /// `[OBS_DIM]` policy input.
+    obs: [f32; OBS_DIM],
+    /// The last command issued.
+    last: Command,
+    /// The shield's last decision (on the last run tick).
+    last_shield: Option<ShieldDecision>,
+    /// Autopilot clock of the last tick, ns.
+    last_now_ns: u64,
+    ticks: u64,
+    overruns: u64,
+    last_tick_ns: u32,
+    max_tick_ns: u32,
+    shield_overrides: u64,
+}
+
+impl Autopilot {
+    /// Loads the policy file (refusing every corruption, a layout or tick mismatch, and a
+    /// failed self-test), checks the configuration and allocates everything the tick
+    /// uses.
+    pub fn new(policy_bytes: &[u8], config: AutopilotConfig) -> Result<Self, LoadError> {
+        check_config(&config)?;
+        let (net, golden) = load_with_report(policy_bytes, config.tick_period_ns)?;
+        Self::build(net, golden, config)
+    }
+
+    /// As [`Autopilot::new`], from an in-memory policy (simulator-driven runs); the
+    /// policy must have this build's observation layout and the configured tick period.
+    pub fn from_policy(policy: &Policy, config: AutopilotConfig) -> Result<Self, LoadError> {
+        check_config(&config)?;
+        if policy.layout != ObservationLayout::CURRENT {
+            return Err(LoadError::Policy(PolicyError::LayoutMismatch {
+                file: policy.layout,
+                build: ObservationLayout::CURRENT,
+            }));
+        }
+        if policy.tick_period_ns != config.tick_period_ns {
+            return Err(LoadError::Policy(PolicyError::TickMismatch {
+                file_ns: policy.tick_period_ns,
+                expected_ns: config.tick_period_ns,
+            }));
+        }
+        let (net, golden) = from_policy(policy)?;
+        Self::build(net, golden, config)
+    }
+
+    fn build(
+        net: Network,
+        golden: GoldenReport,
+        config: AutopilotConfig,
+    ) -> Result<Self, LoadError> {
+        let action = net.action_spec();
+        if !(action.yaw_rate_max <= MAX_ABS_YAW_RATE
+            && action.surge_min >= -MAX_ABS_SURGE_DEMAND
+            && action.surge_max <= MAX_ABS_SURGE_DEMAND)
+        {
+            return Err(LoadError::Config(
+                "the policy's action scaling exceeds the command limits",
+            ));
+        }
+        let shield = Shield::new(config.shield).map_err(LoadError::Config)?;
+        Ok(Self {
+            config,
+            net,
+            action,
+            golden,
+            failsafe: Failsafe::new(config.failsafe),
+            shield,
+            rx: SensorFrame::default(),
+            frame: SensorFrame::default(),
+            obs: [0.0; OBS_DIM],
+            last: Command {
+                vessel_id: config.vessel_id,
+                mode: Mode::Failsafe,
+                reasons: Reasons::STALE_SENSORS,
+                ..Command::default()
+            },
+            last_shield: None,
+            last_now_ns: 0,
+            ticks: 0,
+            overruns: 0,
+            last_tick_ns: 0,
+            max_tick_ns: 0,
+            shield_overrides: 0,
+        })
+    }
+
+    /// One tick at `now_ns` (autopilot clock) with the latest input since the last tick.
+    pub fn tick(&mut self, now_ns: u64, input: FrameInput<'_>) -> Command {
+        let event = match input {
+            FrameInput::Nothing => FrameEvent::Nothing,
+            FrameInput::Bytes(bytes) => match self.rx.decode_from(bytes) {
+                Ok(()) if self.rx.vessel_id != self.config.vessel_id => FrameEvent::Malformed,
+                Ok(()) => FrameEvent::Frame {
+                    seq: self.rx.seq,
+                    stamp_ns: self.rx.stamp_ns,
+                },
+                Err(WireError::CrcMismatch { .. }) => FrameEvent::CrcError,
+                Err(WireError::NonFinite(_) | WireError::OutOfRange(_)) => FrameEvent::Invalid,
+                Err(_) => FrameEvent::Malformed,
+            },
+        };
+        self.process(now_ns, event)
+    }
+
+    /// One tick at `now_ns` with a frame handed over in process (simulator, replay); it
+    /// is judged exactly like a decoded one (vessel id, field ranges, sequence).
+    pub fn tick_frame(&mut self, now_ns: u64, frame: &SensorFrame) -> Command {
+        let event = if frame.vessel_id != self.config.vessel_id {
+            FrameEvent::Malformed
+        } else if frame.validate().is_err() {
+            FrameEvent::Invalid
+        } else {
+            self.rx = *frame;
+            FrameEvent::Frame {
+                seq: frame.seq,
+                stamp_ns: frame.stamp_ns,
+            }
+        };
+        self.process(now_ns, event)
+    }
+
+    fn process(&mut self, now_ns: u64, event: FrameEvent) -> Command {
+        let (yaw_rate, surge_speed, mode, reasons) = match self.failsafe.on_frame(now_ns, event) {
+            Verdict::Failsafe(r) => failsafe_demands(r),
+            Verdict::Hold => (
+                self.last.yaw_rate,
+                self.last.surge_speed,
+                self.last.mode,
+                self.last.reasons,
+            ),
+            Verdict::Run { reset_policy } => self.run_policy(reset_policy),
+        };
+        self.ticks += 1;
+        if mode == Mode::ShieldOverride {
+            self.shield_overrides += 1;
+        }
+        self.last_now_ns = now_ns;
+        self.last = Command {
+            vessel_id: self.config.vessel_id,
+            seq: self.last.seq.wrapping_add(1),
+            stamp_ns: now_ns,
+            sensor_seq: self.last.sensor_seq,
+            yaw_rate,
+            surge_speed,
+            mode,
+            reasons,
+        };
+        self.last
+    }
+
+    /// The run branch: the frame in `rx` is fresh.
+    fn run_policy(&mut self, reset_policy: bool) -> (f32, f32, Mode, Reasons) {
+        self.frame = self.rx;
+        self.last.sensor_seq = self.frame.seq;
+        if reset_policy {
+            self.net.reset();
+        }
+        observe(&self.frame, &mut self.obs);
+        let (mean, value) = self.net.step(&self.obs);
+        let finite = mean.iter().all(|m| m.is_finite()) && value.is_finite();
+        if let Some(r) = self.failsafe.on_policy_output(finite) {
+            self.net.reset();
+            self.last_shield = None;
+            return failsafe_demands(r);
+        }
+        let (yaw, surge) = self.action.to_demands(mean);
+        if !self.config.shield_enabled {
+            self.last_shield = None;
+            return (yaw, surge, Mode::Autonomous, Reasons::NONE);
+        }
+        let d = self.shield.check(&self.frame, yaw, surge);
+        self.last_shield = Some(d);
+        if d.overridden {
+            (d.yaw_rate, d.surge, Mode::ShieldOverride, d.reasons)
+        } else {
+            (d.yaw_rate, d.surge, Mode::Autonomous, Reasons::NONE)
+        }
+    }
+
+    /// Records the caller's measurement of the last tick: its computation time (ns) and
+    /// whether it started after its deadline.
+    pub fn record_timing(&mut self, compute_ns: u64, overrun: bool) {
+        let ns = u32::try_from(compute_ns).unwrap_or(u32::MAX);
+        self.last_tick_ns = ns;
+        self.max_tick_ns = self.max_tick_ns.max(ns);
+        if overrun {
+            self.overruns += 1;
+        }
+    }
+
+    /// The health report: counters since start, the latest mode and timing.
+    /// `seq` is the number of ticks run and `stamp_ns` the latest tick's time.
+    pub fn status(&self) -> Status {
+        let c = self.failsafe.counters();
+        Status {
+            vessel_id: self.config.vessel_id,
+            seq: self.ticks,
+            stamp_ns: self.last_now_ns,
+            mode: self.last.mode,
+            ticks: self.ticks,
+            overruns: self.overruns,
+            last_tick_ns: self.last_tick_ns,
+            max_tick_ns: self.max_tick_ns,
+            frames_ok: c.frames_ok,
+            frames_crc: c.frames_crc,
+            frames_malformed: c.frames_malformed,
+            frames_invalid: c.frames_invalid,
+            frames_out_of_order: c.frames_out_of_order,
+            stale_events: c.stale_events,
+            stuck_events: c.stuck_events,
+            policy_non_finite: c.policy_non_finite,
+            shield_overrides: self.shield_overrides,
+            failsafe_ticks: c.failsafe_ticks,
+        }
+    }
+
+    /// The last command issued (before the first tick: a failsafe stop with seq 0).
+    pub fn last_command(&self) -> Command {
+        self.last
+    }
+
+    /// The shield's decision on the last tick that ran the policy with the shield
+    /// enabled and a finite output; `None` otherwise.
+    pub fn last_shield_decision(&self) -> Option<ShieldDecision> {
+        self.last_shield
+    }
+
+    /// The last fresh frame (the default frame before the first).
+    pub fn last_frame(&self) -> &SensorFrame {
+        &self.frame
+    }
+
+    /// The network (its state after the latest step).
+    pub fn network(&self) -> &Network {
+        &self.net
+    }
+
+    /// The failsafe state machine.
+    pub fn failsafe(&self) -> &Failsafe {
+        &self.failsafe
+    }
+
+    /// The policy's golden-vector self-test report from loading.
+    pub fn golden_report(&self) -> GoldenReport {
+        self.golden
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AutopilotConfig {
+        &self.config
+    }
+}
+
+fn failsafe_demands(r: Reasons) -> (f32, f32, Mode, Reasons) {
+    (MIN_RISK_YAW_RATE, MIN_RISK_SURGE, Mode::Failsafe, r)
+}
+
+fn check_config(c: &AutopilotConfig) -> Result<(), LoadError> {
+    if c.tick_period_ns == 0 {
+        return Err(LoadError::Config("tick_period_ns must be positive"));
+    }
+    c.failsafe.check().map_err(LoadError::Config)?;
+    c.shield.check().map_err(LoadError::Config)?;
+    Ok(())
+}

@@ -1,0 +1,693 @@
+//! The failsafe state machine: judges each tick's sensor input and the policy's output,
+//! latches the vessel into its minimum-risk state on any fault and releases it only after
+//! enough consecutive good frames. Invariant: time enters only as the `now_ns` argument
+//! (an injected clock: no `Instant` inside), so every behaviour is table-testable; the
+//! state is a handful of integers, updated without allocation or panic.
+//!
+//! # Causes (each a [`Reasons`] flag and a counter)
+//!
+//! | cause | condition | reason | counter |
+//! |---|---|---|---|
+//! | no frame yet | no fresh frame since start | `STALE_SENSORS` | — |
+//! | stale | `now - arrival of the last fresh frame > stale_timeout_ns` | `STALE_SENSORS` | `stale_events` (entries) |
+//! | backwards | `seq` below the last fresh frame's, or `seq` above it with an earlier source stamp | `SEQ_BACKWARDS` | `frames_out_of_order` |
+//! | stuck | `stuck_frames` consecutive deliveries that do not advance: the same `seq`, or a new `seq` with the same source stamp | `SEQ_STUCK` | `stuck_events` (entries); repeats of a `seq` also count in `frames_out_of_order` |
+//! | invalid | a frame that decoded but has a non-finite or out-of-range field | `INVALID_FRAME` | `frames_invalid` |
+//! | decode burst | `decode_burst` decoding failures (CRC or other) with no decodable frame between them | `CRC_FAILURE` | `frames_crc`, `frames_malformed` (every failure) |
+//! | policy | the network produced a non-finite mean or value | `POLICY_NON_FINITE` | `policy_non_finite` |
+//!
+//! A *fresh* frame is a decoded, valid frame whose `seq` and source stamp both advance
+//! past the last fresh frame's (`frames_ok` counts them). Freshness is timed by arrival on
+//! the autopilot's clock, never by the source stamp, so the two clocks need no agreement.
+//! A single repeat or decoding failure below its threshold is not a fault: the tick holds
+//! the previous command ([`Verdict::Hold`]), as it does when nothing new arrived, until the
+//! stale timeout decides.
+//!
+//! A frame that goes backwards re-bases the sequence (the source restarted, e.g. a new
+//! simulator episode), so the restarted stream can recover the vessel.
+//!
+//! # Latch and recovery
+//!
+//! Any cause latches the failsafe: every following tick commands the minimum-risk state
+//! ([`MIN_RISK_YAW_RATE`], [`MIN_RISK_SURGE`]) with the latched causes as reasons. A
+//! fault on a latched tick adds its reason and restarts the recovery count. The count
+//! advances by one for each fresh frame on a fault-free tick (ticks with nothing new
+//! neither count nor reset it; staleness bounds them); when it reaches `recovery_frames`
+//! the latch releases on that very tick, which runs the policy with
+//! [`Verdict::Run`]`{ reset_policy: true }`: the LSTM starts from a zero state, as at an
+//! episode start, instead of from a memory of the world before the fault. Latched ticks
+//! without a fault this tick add [`Reasons::RECOVERING`].
+//!
+//! # The minimum-risk command
+//!
+//! Surge demand 0 and yaw-rate demand 0: the low-level controller stops turning and brings
+//! the vessel to rest on (about) its present heading — it neither holds a stale course
+//! into danger nor manoeuvres on data that cannot be trusted. It is what the vessel does
+//! before the first frame too.
+
+use portpilot_protocol::Reasons;
+
+/// Yaw-rate demand of the minimum-risk command, rad/s: stop turning.
+pub const MIN_RISK_YAW_RATE: f32 = 0.0;
+
+/// Surge demand of the minimum-risk command, m/s: stop.
+pub const MIN_RISK_SURGE: f32 = 0.0;
+
+/// Failsafe thresholds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FailsafeConfig {
+    /// Longest time since the arrival of the last fresh frame before the sensors count
+    /// as stale, ns. Default 3 ticks (1.5 s at 0.5 s): one lost frame or two are ridden
+    /// out on the held command, a third is a dead link — at 2 m/s, 3 m travelled blind.
+    pub stale_timeout_ns: u64,
+    /// Consecutive deliveries that do not advance before the source counts as frozen.
+    /// Default 3: a repeated frame is a glitch; three in a row is a stuck driver.
+    pub stuck_frames: u32,
+    /// Decoding failures (CRC or other) with no decodable frame between them before the
+    /// link counts as corrupt. Default 3.
+    pub decode_burst: u32,
+    /// Consecutive fresh frames that release the latch. Default 4 (2 s at 0.5 s): the
+    /// stream has been steady for longer than the stale timeout.
+    pub recovery_frames: u32,
+}
+
+impl Default for FailsafeConfig {
+    fn default() -> Self {
+        Self::for_tick(portpilot_protocol::TICK_PERIOD_NS)
+    }
+}
+
+impl FailsafeConfig {
+    /// The defaults for a tick period `tick_period_ns` (stale timeout = 3 ticks).
+    pub const fn for_tick(tick_period_ns: u64) -> Self {
+        Self {
+            stale_timeout_ns: 3 * tick_period_ns,
+            stuck_frames: 3,
+            decode_burst: 3,
+            recovery_frames: 4,
+        }
+    }
+
+    /// The first unusable parameter, if any.
+    pub fn check(&self) -> Result<(), &'static str> {
+        if self.stale_timeout_ns == 0 {
+            return Err("failsafe.stale_timeout_ns must be positive");
+        }
+        if self.stuck_frames == 0 {
+            return Err("failsafe.stuck_frames must be at least 1");
+        }
+        if self.decode_burst == 0 {
+            return Err("failsafe.decode_burst must be at least 1");
+        }
+        if self.recovery_frames == 0 {
+            return Err("failsafe.recovery_frames must be at least 1");
+        }
+        Ok(())
+    }
+}
+
+/// What this tick's input was, as the decoder saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameEvent {
+    /// Nothing new arrived since the last tick.
+    Nothing,
+    /// A message failed its CRC.
+    CrcError,
+    /// A message failed decoding for another reason (length, magic, version, kind,
+    /// schema, or another vessel's id).
+    Malformed,
+    /// A message decoded but a field is non-finite or out of range.
+    Invalid,
+    /// A decoded, valid frame with its header's sequence number and source stamp.
+    Frame {
+        /// Sequence number.
+        seq: u64,
+        /// Source timestamp, ns.
+        stamp_ns: u64,
+    },
+}
+
+/// What the autopilot does this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Run the policy on this tick's (fresh) frame; reset the LSTM first if
+    /// `reset_policy` (the latch has just released).
+    Run {
+        /// Reset the recurrent state before the step.
+        reset_policy: bool,
+    },
+    /// Nothing new and usable, nothing wrong yet: repeat the previous command.
+    Hold,
+    /// Command the minimum-risk state, with these reasons.
+    Failsafe(Reasons),
+}
+
+/// Fault counters since start (the matching fields of `portpilot_protocol::Status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FailsafeCounters {
+    /// Fresh, valid frames accepted.
+    pub frames_ok: u64,
+    /// Messages that failed their CRC.
+    pub frames_crc: u64,
+    /// Messages that failed decoding otherwise.
+    pub frames_malformed: u64,
+    /// Frames with a non-finite or out-of-range field.
+    pub frames_invalid: u64,
+    /// Frames ignored because their sequence went backwards or repeated.
+    pub frames_out_of_order: u64,
+    /// Entries into the stale condition (after at least one fresh frame).
+    pub stale_events: u64,
+    /// Entries into the stuck condition.
+    pub stuck_events: u64,
+    /// Non-finite policy outputs.
+    pub policy_non_finite: u64,
+    /// Ticks that commanded the minimum-risk state.
+    pub failsafe_ticks: u64,
+}
+
+/// The failsafe state machine (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Failsafe {
+    config: FailsafeConfig,
+    /// Autopilot time of the last fresh frame's arrival.
+    last_fresh_ns: Option<u64>,
+    /// `(seq, stamp)` of the last fresh (or re-basing) frame.
+    last: Option<(u64, u64)>,
+    /// Whether the stale condition held on the previous tick (for counting entries).
+    stale: bool,
+    /// Consecutive non-advancing deliveries.
+    stuck_run: u32,
+    /// Whether the stuck condition holds (for counting entries).
+    stuck: bool,
+    /// Decoding failures since the last decodable frame.
+    decode_run: u32,
+    /// Latched causes; empty when not in failsafe.
+    latched: Reasons,
+    /// Fresh frames on fault-free ticks since the latch (or its last fault).
+    good_run: u32,
+    counters: FailsafeCounters,
+}
+
+impl Failsafe {
+    /// A failsafe at start: latched on "no frame yet".
+    pub fn new(config: FailsafeConfig) -> Self {
+        Self {
+            config,
+            last_fresh_ns: None,
+            last: None,
+            stale: false,
+            stuck_run: 0,
+            stuck: false,
+            decode_run: 0,
+            latched: Reasons::STALE_SENSORS,
+            good_run: 0,
+            counters: FailsafeCounters::default(),
+        }
+    }
+
+    /// Judges this tick's input at `now_ns` (autopilot clock) and says what to do.
+    pub fn on_frame(&mut self, now_ns: u64, event: FrameEvent) -> Verdict {
+        let mut fault = Reasons::NONE;
+        let mut fresh = false;
+        let c = &mut self.counters;
+        match event {
+            FrameEvent::Nothing => {}
+            FrameEvent::CrcError => {
+                c.frames_crc += 1;
+                self.decode_run = self.decode_run.saturating_add(1);
+            }
+            FrameEvent::Malformed => {
+                c.frames_malformed += 1;
+                self.decode_run = self.decode_run.saturating_add(1);
+            }
+            FrameEvent::Invalid => {
+                c.frames_invalid += 1;
+                self.decode_run = 0;
+                fault = fault.with(Reasons::INVALID_FRAME);
+            }
+            FrameEvent::Frame { seq, stamp_ns } => {
+                self.decode_run = 0;
+                match self.last {
+                    None => fresh = true,
+                    Some((ls, lt)) if seq < ls || (seq > ls && stamp_ns < lt) => {
+                        c.frames_out_of_order += 1;
+                        fault = fault.with(Reasons::SEQ_BACKWARDS);
+                        self.last = Some((seq, stamp_ns));
+                        self.stuck_run = 0;
+                        self.stuck = false;
+                    }
+                    Some((ls, lt)) if seq == ls || stamp_ns == lt => {
+                        if seq == ls {
+                            c.frames_out_of_order += 1;
+                        }
+                        self.stuck_run = self.stuck_run.saturating_add(1);
+                        if self.stuck_run >= self.config.stuck_frames {
+                            if !self.stuck {
+                                self.stuck = true;
+                                c.stuck_events += 1;
+                            }
+                            fault = fault.with(Reasons::SEQ_STUCK);
+                        }
+                    }
+                    Some(_) => fresh = true,
+                }
+                if fresh {
+                    c.frames_ok += 1;
+                    self.last = Some((seq, stamp_ns));
+                    self.last_fresh_ns = Some(now_ns);
+                    self.stuck_run = 0;
+                    self.stuck = false;
+                }
+            }
+        }
+        if self.decode_run >= self.config.decode_burst {
+            fault = fault.with(Reasons::CRC_FAILURE);
+        }
+        let stale = match self.last_fresh_ns {
+            None => true,
+            Some(t) => now_ns.saturating_sub(t) > self.config.stale_timeout_ns,
+        };
+        if stale {
+            fault = fault.with(Reasons::STALE_SENSORS);
+            if !self.stale && self.last_fresh_ns.is_some() {
+                self.counters.stale_events += 1;
+            }
+        }
+        self.stale = stale;
+
+        if !fault.is_empty() {
+            self.latched = self.latched.with(fault);
+            self.good_run = 0;
+        } else if !self.latched.is_empty() && fresh {
+            self.good_run = self.good_run.saturating_add(1);
+            if self.good_run >= self.config.recovery_frames {
+                self.latched = Reasons::NONE;
+                self.good_run = 0;
+                return Verdict::Run { reset_policy: true };
+            }
+        }
+        if !self.latched.is_empty() {
+            self.counters.failsafe_ticks += 1;
+            let reasons = if fault.is_empty() {
+                self.latched.with(Reasons::RECOVERING)
+            } else {
+                self.latched
+            };
+            return Verdict::Failsafe(reasons);
+        }
+        if fresh {
+            Verdict::Run {
+                reset_policy: false,
+            }
+        } else {
+            Verdict::Hold
+        }
+    }
+
+    /// Reports the policy's output on a [`Verdict::Run`] tick. A non-finite output
+    /// latches the failsafe and turns this tick into a failsafe tick: the returned
+    /// reasons are its command's. `None` when the output was finite.
+    pub fn on_policy_output(&mut self, finite: bool) -> Option<Reasons> {
+        if finite {
+            return None;
+        }
+        self.counters.policy_non_finite += 1;
+        self.counters.failsafe_ticks += 1;
+        self.latched = self.latched.with(Reasons::POLICY_NON_FINITE);
+        self.good_run = 0;
+        Some(self.latched)
+    }
+
+    /// Whether the failsafe is latched.
+    pub fn is_latched(&self) -> bool {
+        !self.latched.is_empty()
+    }
+
+    /// The latched causes (empty when released).
+    pub fn latched(&self) -> Reasons {
+        self.latched
+    }
+
+    /// Fresh frames counted towards recovery so far.
+    pub fn recovery_progress(&self) -> u32 {
+        self.good_run
+    }
+
+    /// The counters since start.
+    pub fn counters(&self) -> FailsafeCounters {
+        self.counters
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> FailsafeConfig {
+        self.config
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: u64 = 500_000_000;
+
+    /// The verdict's shape, for table rows: `R` run, `RR` run after reset, `H` hold,
+    /// `F(reasons)` failsafe.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    enum V {
+        R,
+        RR,
+        H,
+        F(Reasons),
+    }
+
+    fn shape(v: Verdict) -> V {
+        match v {
+            Verdict::Run {
+                reset_policy: false,
+            } => V::R,
+            Verdict::Run { reset_policy: true } => V::RR,
+            Verdict::Hold => V::H,
+            Verdict::Failsafe(r) => V::F(r),
+        }
+    }
+
+    fn fr(seq: u64) -> FrameEvent {
+        FrameEvent::Frame {
+            seq,
+            stamp_ns: seq * T,
+        }
+    }
+
+    use FrameEvent::{CrcError, Invalid, Malformed, Nothing};
+    const STALE: Reasons = Reasons::STALE_SENSORS;
+    const REC: Reasons = Reasons::RECOVERING;
+
+    fn or(a: Reasons, b: Reasons) -> Reasons {
+        a.with(b)
+    }
+
+    /// Runs a table of `(tick, event, expected)`; the tick index is the time in ticks.
+    fn run(fs: &mut Failsafe, rows: &[(u64, FrameEvent, V)]) {
+        for (i, &(tick, ev, want)) in rows.iter().enumerate() {
+            let got = shape(fs.on_frame(tick * T, ev));
+            assert_eq!(got, want, "row {i}: tick {tick}, {ev:?}");
+        }
+    }
+
+    /// Four fresh frames from `seq` at ticks from `tick`: the startup / recovery run.
+    fn warm_up(fs: &mut Failsafe, tick: u64, seq: u64, latched: Reasons) {
+        let f = V::F(or(latched, REC));
+        run(
+            fs,
+            &[
+                (tick, fr(seq), f),
+                (tick + 1, fr(seq + 1), f),
+                (tick + 2, fr(seq + 2), f),
+                (tick + 3, fr(seq + 3), V::RR),
+            ],
+        );
+    }
+
+    fn started() -> Failsafe {
+        let mut fs = Failsafe::new(FailsafeConfig::default());
+        run(&mut fs, &[(0, Nothing, V::F(STALE))]);
+        warm_up(&mut fs, 1, 1, STALE);
+        fs
+    }
+
+    #[test]
+    fn no_frame_yet_is_failsafe_and_four_frames_release_with_a_reset() {
+        let mut fs = Failsafe::new(FailsafeConfig::default());
+        run(
+            &mut fs,
+            &[
+                (0, Nothing, V::F(STALE)),
+                (1, Nothing, V::F(STALE)),
+                (2, CrcError, V::F(STALE)),
+            ],
+        );
+        warm_up(&mut fs, 3, 10, STALE);
+        run(&mut fs, &[(7, fr(14), V::R), (8, fr(15), V::R)]);
+        let c = fs.counters();
+        assert_eq!(c.frames_ok, 6);
+        assert_eq!(c.failsafe_ticks, 6);
+        assert_eq!(c.stale_events, 0, "start-up is not a stale event");
+        assert!(!fs.is_latched());
+    }
+
+    #[test]
+    fn stale_beyond_timeout_then_recovery_then_retrigger() {
+        let mut fs = started();
+        // Last fresh frame at tick 4; 3 ticks of silence are held, the 4th is stale.
+        run(
+            &mut fs,
+            &[
+                (5, Nothing, V::H),
+                (6, Nothing, V::H),
+                (7, Nothing, V::H),
+                (8, Nothing, V::F(STALE)),
+                (9, Nothing, V::F(STALE)),
+            ],
+        );
+        assert_eq!(fs.counters().stale_events, 1);
+        // Frames resume: recovering; a silent tick in between neither counts nor resets.
+        run(
+            &mut fs,
+            &[
+                (10, fr(5), V::F(or(STALE, REC))),
+                (11, fr(6), V::F(or(STALE, REC))),
+                (12, Nothing, V::F(or(STALE, REC))),
+                (13, fr(7), V::F(or(STALE, REC))),
+                (14, fr(8), V::RR),
+                (15, fr(9), V::R),
+            ],
+        );
+        // Re-trigger: a second stale period is a second event.
+        run(
+            &mut fs,
+            &[
+                (16, Nothing, V::H),
+                (17, Nothing, V::H),
+                (18, Nothing, V::H),
+                (19, Nothing, V::F(STALE)),
+            ],
+        );
+        assert_eq!(fs.counters().stale_events, 2);
+    }
+
+    #[test]
+    fn stale_during_recovery_restarts_the_count() {
+        let mut fs = started();
+        run(&mut fs, &[(5, Invalid, V::F(Reasons::INVALID_FRAME))]);
+        let inv = Reasons::INVALID_FRAME;
+        run(
+            &mut fs,
+            &[
+                (6, fr(6), V::F(or(inv, REC))),
+                (7, fr(7), V::F(or(inv, REC))),
+                (8, Nothing, V::F(or(inv, REC))),
+                (9, Nothing, V::F(or(inv, REC))),
+                (10, Nothing, V::F(or(inv, REC))),
+                // 11 - 7 = 4 ticks > 3: stale while latched.
+                (11, Nothing, V::F(or(inv, STALE))),
+                (12, fr(8), V::F(or(or(inv, STALE), REC))),
+                (13, fr(9), V::F(or(or(inv, STALE), REC))),
+                (14, fr(10), V::F(or(or(inv, STALE), REC))),
+                (15, fr(11), V::RR),
+            ],
+        );
+        assert_eq!(fs.counters().stale_events, 1);
+        assert_eq!(fs.counters().frames_invalid, 1);
+    }
+
+    #[test]
+    fn sequence_backwards_latches_rebases_and_recovers() {
+        let mut fs = started();
+        let back = Reasons::SEQ_BACKWARDS;
+        run(
+            &mut fs,
+            &[
+                (5, fr(5), V::R),
+                (6, fr(2), V::F(back)),
+                // The restarted stream continues from 2 and recovers.
+                (7, fr(3), V::F(or(back, REC))),
+                (8, fr(4), V::F(or(back, REC))),
+                (9, fr(5), V::F(or(back, REC))),
+                (10, fr(6), V::RR),
+            ],
+        );
+        // A later seq with an earlier source stamp is backwards too.
+        run(
+            &mut fs,
+            &[(
+                11,
+                FrameEvent::Frame {
+                    seq: 7,
+                    stamp_ns: 0,
+                },
+                V::F(back),
+            )],
+        );
+        assert_eq!(fs.counters().frames_out_of_order, 2);
+    }
+
+    #[test]
+    fn sequence_stuck_after_three_repeats_and_recovers_when_it_advances() {
+        let mut fs = started();
+        let stuck = Reasons::SEQ_STUCK;
+        run(
+            &mut fs,
+            &[
+                (5, fr(5), V::R),
+                (6, fr(5), V::H),
+                (7, fr(5), V::H),
+                (8, fr(5), V::F(stuck)),
+                (9, fr(5), V::F(or(stuck, STALE))),
+                (10, fr(6), V::F(or(or(stuck, STALE), REC))),
+                (11, fr(7), V::F(or(or(stuck, STALE), REC))),
+                (12, fr(8), V::F(or(or(stuck, STALE), REC))),
+                (13, fr(9), V::RR),
+            ],
+        );
+        let c = fs.counters();
+        assert_eq!(c.stuck_events, 1);
+        assert_eq!(c.frames_out_of_order, 4);
+        // A source whose counter runs but whose clock is frozen is stuck as well.
+        let frozen = |seq| FrameEvent::Frame {
+            seq,
+            stamp_ns: 9 * T,
+        };
+        run(
+            &mut fs,
+            &[
+                (14, frozen(10), V::H),
+                (15, frozen(11), V::H),
+                (16, frozen(12), V::F(stuck)),
+            ],
+        );
+        assert_eq!(fs.counters().stuck_events, 2);
+        assert_eq!(fs.counters().frames_out_of_order, 4, "seq advanced");
+    }
+
+    #[test]
+    fn one_repeat_is_a_glitch_not_a_fault() {
+        let mut fs = started();
+        run(
+            &mut fs,
+            &[
+                (5, fr(5), V::R),
+                (6, fr(5), V::H),
+                (7, fr(6), V::R),
+                (8, fr(6), V::H),
+                (9, fr(6), V::H),
+                (10, fr(7), V::R),
+            ],
+        );
+        assert_eq!(fs.counters().stuck_events, 0);
+        assert_eq!(fs.counters().frames_out_of_order, 3);
+    }
+
+    #[test]
+    fn invalid_frame_latches_immediately() {
+        let mut fs = started();
+        let inv = Reasons::INVALID_FRAME;
+        run(&mut fs, &[(5, Invalid, V::F(inv)), (6, Invalid, V::F(inv))]);
+        warm_up(&mut fs, 7, 5, inv);
+        assert_eq!(fs.counters().frames_invalid, 2);
+    }
+
+    #[test]
+    fn decode_failures_are_counted_and_a_burst_latches() {
+        let mut fs = started();
+        let crc = Reasons::CRC_FAILURE;
+        // Two failures between good frames are ridden out.
+        run(
+            &mut fs,
+            &[
+                (5, CrcError, V::H),
+                (6, Malformed, V::H),
+                (7, fr(5), V::R),
+                (8, CrcError, V::H),
+                (9, CrcError, V::H),
+                (10, Malformed, V::F(crc)),
+                (11, CrcError, V::F(or(crc, STALE))),
+            ],
+        );
+        warm_up(&mut fs, 12, 6, or(crc, STALE));
+        let c = fs.counters();
+        assert_eq!((c.frames_crc, c.frames_malformed), (4, 2));
+    }
+
+    #[test]
+    fn non_finite_policy_output_latches_on_its_own_tick() {
+        let mut fs = started();
+        assert_eq!(shape(fs.on_frame(5 * T, fr(5))), V::R);
+        assert_eq!(fs.on_policy_output(true), None);
+        assert_eq!(shape(fs.on_frame(6 * T, fr(6))), V::R);
+        assert_eq!(fs.on_policy_output(false), Some(Reasons::POLICY_NON_FINITE));
+        let p = Reasons::POLICY_NON_FINITE;
+        warm_up(&mut fs, 7, 7, p);
+        // Re-trigger on the release tick itself.
+        assert_eq!(shape(fs.on_frame(11 * T, fr(11))), V::R);
+        assert_eq!(fs.on_policy_output(false), Some(p));
+        let c = fs.counters();
+        assert_eq!(c.policy_non_finite, 2);
+        // Start-up (4 ticks) + the first fault tick + 3 recovering + the second fault tick.
+        assert_eq!(c.failsafe_ticks, 4 + 1 + 3 + 1);
+    }
+
+    #[test]
+    fn a_fault_during_recovery_adds_its_reason_and_restarts_the_count() {
+        let mut fs = started();
+        let inv = Reasons::INVALID_FRAME;
+        let crc = Reasons::CRC_FAILURE;
+        run(
+            &mut fs,
+            &[
+                (5, Invalid, V::F(inv)),
+                (6, fr(5), V::F(or(inv, REC))),
+                (7, fr(6), V::F(or(inv, REC))),
+                (8, fr(7), V::F(or(inv, REC))),
+                (9, CrcError, V::F(or(inv, REC))),
+                (10, CrcError, V::F(or(inv, REC))),
+                (11, CrcError, V::F(or(inv, crc))),
+            ],
+        );
+        assert_eq!(fs.recovery_progress(), 0);
+        warm_up(&mut fs, 12, 8, or(inv, crc));
+    }
+
+    #[test]
+    fn clock_going_backwards_is_not_stale_and_does_not_panic() {
+        let mut fs = started();
+        assert_eq!(shape(fs.on_frame(2 * T, Nothing)), V::H);
+        assert_eq!(shape(fs.on_frame(0, fr(5))), V::R);
+    }
+
+    #[test]
+    fn config_defaults_and_checks() {
+        let c = FailsafeConfig::default();
+        assert_eq!(c.stale_timeout_ns, 3 * T);
+        assert_eq!(
+            (c.stuck_frames, c.decode_burst, c.recovery_frames),
+            (3, 3, 4)
+        );
+        assert!(c.check().is_ok());
+        assert!(
+            FailsafeConfig {
+                recovery_frames: 0,
+                ..c
+            }
+            .check()
+            .is_err()
+        );
+        assert!(
+            FailsafeConfig {
+                stale_timeout_ns: 0,
+                ..c
+            }
+            .check()
+            .is_err()
+        );
+    }
+}

@@ -1,0 +1,527 @@
+//! The batch-1, single-step reference of the policy network defined in the
+//! `portpilot_protocol::policy` module doc (encoder `tanh` -> LSTM `i, f, g, o` -> `fc1`
+//! `tanh` -> `fc2` `tanh` -> mean, value). Invariant: [`Network::new`] allocates every
+//! buffer; [`Network::step`] and [`Network::reset`] never allocate, never panic and read
+//! only memory laid out at construction.
+//!
+//! # Shape legend
+//!
+//! ```text
+//! I0 = observation dim (OBS_DIM)        E  = encoder width (0: none)
+//! I  = LSTM input width (E or I0)       H  = hidden size, G = 4H gates
+//! F1, F2 = fully connected widths       A  = action dim (ACTION_DIM)
+//! P  = PANEL output rows per panel      U  = P / 4 hidden units per LSTM panel
+//! Xp = padded width of a buffer X (a multiple of P, or of U for H)
+//! ```
+//!
+//! # Weight layout (this module's own; the file's is `[out, in]` row-major)
+//!
+//! A matrix-vector product `y = W x + b` is computed [`PANEL`] output rows at a time.
+//! The rows of a panel are stored *input-major*: for input `k`, the `P` weights
+//! `W[r0..r0+P, k]` are contiguous, so one step of the inner loop is one broadcast of
+//! `x[k]` and `P / 8` fused multiply-adds over 8-wide vectors, with the `P` partial sums
+//! held in registers for the whole row length — `P` dot products advancing together.
+//! Rows past the layer's width are zero (padding), so widths need not divide `P`.
+//!
+//! The LSTM reads the concatenation `xh = [e ; h]` (`[Ip + Hp]`) through one stacked
+//! matrix `[W_ih | W_hh]`, and its panels are **gate-interleaved**: panel `p` holds the
+//! rows `i, f, g, o` (in that order, `U` rows each) of the hidden units
+//! `p U .. (p + 1) U`. The cell update of those units runs straight from the panel's
+//! registers, so the `4H` pre-activations never round-trip through memory. Padded
+//! hidden units have all-zero weights and bias: `c` and `h` stay exactly 0 there.
+//!
+//! Activations are built on the standard library's `f32::exp` ([`sigmoid`], [`tanh`]),
+//! independent of the trainer's polynomial approximations: the two implementations
+//! agree to the parity budget without sharing an activation.
+
+use crate::policy::LoadError;
+use portpilot_protocol::policy::{Architecture, Policy};
+use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM};
+
+/// Output rows per panel (`P`): eight 8-wide vectors of partial sums, enough
+/// independent multiply-add chains to keep both FMA pipes of a core busy.
+pub const PANEL: usize = 64;
+
+/// Hidden units per LSTM panel (`U = P / 4`: four gates each).
+pub const UNITS_PER_PANEL: usize = PANEL / 4;
+
+/// One panel's worth of values.
+type Lane = [f32; PANEL];
+
+/// `a * b + c`: one fused instruction where the target has FMA, else a multiply and an
+/// add (never the slow software `fmaf`).
+#[inline(always)]
+fn fma(a: f32, b: f32, c: f32) -> f32 {
+    if cfg!(target_feature = "fma") {
+        a.mul_add(b, c)
+    } else {
+        a * b + c
+    }
+}
+
+/// `tanh(x) = sign(x) (1 - 2 / (e^{2|x|} + 1))` through the standard library's
+/// `f32::exp`. Absolute error <= 3e-7 against f64 (see `activation_accuracy` in the
+/// tests); ~6 ns against ~20 ns for `f32::tanh`, which would otherwise be half of a
+/// hidden-128 step (640 `tanh` per step). Saturates to `±1` (`e^{2|x|}` overflows to
+/// infinity, `2 / inf = 0`); NaN propagates.
+#[inline(always)]
+pub fn tanh(x: f32) -> f32 {
+    (1.0 - 2.0 / ((2.0 * x.abs()).exp() + 1.0)).copysign(x)
+}
+
+/// `1 / (1 + e^{-x})` through `f32::exp`; `0` for very negative `x` (`e^{-x}` overflows
+/// to infinity), `1` for very positive; NaN propagates.
+#[inline(always)]
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// `b + W x` for one panel: `w` is `[cols]` lanes (input-major), `x` is `[cols]`.
+#[inline(always)]
+fn panel_dot(w: &[Lane], b: &Lane, x: &[f32]) -> Lane {
+    let mut acc = *b;
+    for (wk, &xk) in w.iter().zip(x) {
+        for (a, &wv) in acc.iter_mut().zip(wk) {
+            *a = fma(wv, xk, *a);
+        }
+    }
+    acc
+}
+
+/// `a . b` over the common length, eight partial sums.
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let (ac, ar) = a.as_chunks::<8>();
+    let (bc, br) = b.as_chunks::<8>();
+    let mut acc = [0.0f32; 8];
+    for (x, y) in ac.iter().zip(bc) {
+        for ((s, &xv), &yv) in acc.iter_mut().zip(x).zip(y) {
+            *s = fma(xv, yv, *s);
+        }
+    }
+    let tail: f32 = ar.iter().zip(br).map(|(x, y)| x * y).sum();
+    acc.iter().sum::<f32>() + tail
+}
+
+/// `n` rounded up to a multiple of `m` (`m > 0`).
+const fn round_up(n: usize, m: usize) -> usize {
+    n.div_ceil(m) * m
+}
+
+/// A dense layer `y = W x + b` in panels (see the module docs).
+#[derive(Debug, Clone)]
+struct PanelLinear {
+    /// Input width `K` the panels read.
+    cols: usize,
+    /// `[rows_p / P][K]` lanes.
+    w: Box<[Lane]>,
+    /// `[rows_p / P]` lanes.
+    b: Box<[Lane]>,
+}
+
+impl PanelLinear {
+    /// Packs `rows_p` (a multiple of [`PANEL`]) rows of `cols` inputs; `weight(r, k)` and
+    /// `bias(r)` give the value of packed row `r` (zero for padding).
+    fn pack(
+        rows_p: usize,
+        cols: usize,
+        weight: impl Fn(usize, usize) -> f32,
+        bias: impl Fn(usize) -> f32,
+    ) -> Self {
+        let panels = rows_p / PANEL;
+        let mut w = vec![[0.0f32; PANEL]; panels * cols];
+        let mut b = vec![[0.0f32; PANEL]; panels];
+        for (p, (pw, pb)) in w.chunks_exact_mut(cols).zip(b.iter_mut()).enumerate() {
+            for (lane, v) in pb.iter_mut().enumerate() {
+                *v = bias(p * PANEL + lane);
+            }
+            for (k, lanes) in pw.iter_mut().enumerate() {
+                for (lane, v) in lanes.iter_mut().enumerate() {
+                    *v = weight(p * PANEL + lane, k);
+                }
+            }
+        }
+        Self {
+            cols,
+            w: w.into_boxed_slice(),
+            b: b.into_boxed_slice(),
+        }
+    }
+
+    /// `out = W x + b`, then `tanh` on every element (`out` is `[rows_p]`).
+    #[inline]
+    fn forward_tanh(&self, x: &[f32], out: &mut [f32]) {
+        let (out_lanes, _) = out.as_chunks_mut::<PANEL>();
+        for ((pw, pb), o) in self.w.chunks_exact(self.cols).zip(&*self.b).zip(out_lanes) {
+            let acc = panel_dot(pw, pb, x);
+            for (o, a) in o.iter_mut().zip(acc) {
+                *o = tanh(a);
+            }
+        }
+    }
+}
+
+/// A `[rows, cols]` row-major matrix view with zero outside: `at(r, k)`.
+struct RowMajor<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+}
+
+impl RowMajor<'_> {
+    #[inline]
+    fn at(&self, r: usize, k: usize) -> f32 {
+        if r < self.rows && k < self.cols {
+            self.data.get(r * self.cols + k).copied().unwrap_or(0.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The network's dimensions (the padded widths of the panel layout stay internal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NetworkDims {
+    /// Encoder width `E` (0: none).
+    pub encoder: usize,
+    /// LSTM input width `I`.
+    pub lstm_input: usize,
+    /// Hidden size `H`.
+    pub hidden: usize,
+    /// Fully connected widths `[F1, F2]`.
+    pub fc: [usize; 2],
+    /// Width of the LSTM-input part of `xh`: `Ep` with an encoder, else `I0`.
+    xi: usize,
+    /// Padded hidden size `Hp` (multiple of [`UNITS_PER_PANEL`]).
+    hp: usize,
+    /// Padded `F1`.
+    f1p: usize,
+    /// Padded `F2`.
+    f2p: usize,
+}
+
+/// The policy network with its recurrent state, ready to step once per tick.
+#[derive(Debug, Clone)]
+pub struct Network {
+    dims: NetworkDims,
+    action: ActionSpec,
+    tick_period_ns: u64,
+    log_std: [f32; ACTION_DIM],
+    /// Encoder `[Ep / P][I0]` lanes (`None` without an encoder).
+    encoder: Option<PanelLinear>,
+    /// Stacked, gate-interleaved LSTM `[4 Hp / P][Ip + Hp]` lanes.
+    lstm: PanelLinear,
+    fc1: PanelLinear,
+    fc2: PanelLinear,
+    /// `[A][F2p]` actor mean rows, zero-padded.
+    mean_w: Box<[f32]>,
+    /// `[A]`.
+    mean_b: [f32; ACTION_DIM],
+    /// `[F2p]` critic row, zero-padded.
+    value_w: Box<[f32]>,
+    value_b: f32,
+    /// `[Ip + Hp]`: LSTM input `e` (or `x`) followed by the hidden state `h`.
+    xh: Box<[f32]>,
+    /// `[Hp]` cell state.
+    c: Box<[f32]>,
+    /// `[Hp]` next hidden state (written while `xh` still holds the previous one).
+    h_next: Box<[f32]>,
+    /// `[F1p]`.
+    y1: Box<[f32]>,
+    /// `[F2p]`.
+    y2: Box<[f32]>,
+}
+
+fn tensor<'a>(p: &'a Policy, name: &'static str) -> Result<&'a [f32], LoadError> {
+    p.tensor(name).ok_or(LoadError::Policy(
+        portpilot_protocol::policy::PolicyError::MissingTensor(name),
+    ))
+}
+
+impl Network {
+    /// Builds the network of a policy: checks it (tensor names, sizes, finiteness, the
+    /// observation and action dimensions of this build) and packs its weights into the
+    /// panel layout. Every buffer `step` uses is allocated here.
+    pub fn new(policy: &Policy) -> Result<Self, LoadError> {
+        policy.validate().map_err(LoadError::Policy)?;
+        let arch: &Architecture = &policy.arch;
+        if arch.obs_dim as usize != OBS_DIM {
+            return Err(LoadError::ObsDim {
+                file: arch.obs_dim,
+                build: OBS_DIM as u32,
+            });
+        }
+        if arch.action_dim as usize != ACTION_DIM {
+            return Err(LoadError::ActionDim {
+                file: arch.action_dim,
+                build: ACTION_DIM as u32,
+            });
+        }
+        let e = arch.encoder_dim as usize;
+        let i = arch.lstm_input();
+        let h = arch.hidden as usize;
+        let [f1, f2] = [arch.fc[0] as usize, arch.fc[1] as usize];
+        let xi = if e > 0 { round_up(e, PANEL) } else { OBS_DIM };
+        let hp = round_up(h, UNITS_PER_PANEL);
+        let (f1p, f2p) = (round_up(f1, PANEL), round_up(f2, PANEL));
+        let dims = NetworkDims {
+            encoder: e,
+            lstm_input: i,
+            hidden: h,
+            fc: [f1, f2],
+            xi,
+            hp,
+            f1p,
+            f2p,
+        };
+
+        let encoder = if e > 0 {
+            let w = RowMajor {
+                data: tensor(policy, "encoder.weight")?,
+                rows: e,
+                cols: OBS_DIM,
+            };
+            let b = tensor(policy, "encoder.bias")?;
+            Some(PanelLinear::pack(
+                xi,
+                OBS_DIM,
+                |r, k| w.at(r, k),
+                |r| b.get(r).copied().unwrap_or(0.0),
+            ))
+        } else {
+            None
+        };
+
+        let w_ih = RowMajor {
+            data: tensor(policy, "lstm.weight_ih")?,
+            rows: 4 * h,
+            cols: i,
+        };
+        let w_hh = RowMajor {
+            data: tensor(policy, "lstm.weight_hh")?,
+            rows: 4 * h,
+            cols: h,
+        };
+        let b_lstm = tensor(policy, "lstm.bias")?;
+        // Packed row r -> (gate, unit) -> file row gate * H + unit, or None for padding.
+        let file_row = |r: usize| -> Option<usize> {
+            let (p, lane) = (r / PANEL, r % PANEL);
+            let gate = lane / UNITS_PER_PANEL;
+            let unit = p * UNITS_PER_PANEL + lane % UNITS_PER_PANEL;
+            (unit < h).then_some(gate * h + unit)
+        };
+        let lstm = PanelLinear::pack(
+            4 * hp,
+            xi + hp,
+            |r, k| match file_row(r) {
+                Some(fr) if k < xi => w_ih.at(fr, k),
+                Some(fr) => w_hh.at(fr, k - xi),
+                None => 0.0,
+            },
+            |r| {
+                file_row(r)
+                    .and_then(|fr| b_lstm.get(fr).copied())
+                    .unwrap_or(0.0)
+            },
+        );
+
+        let dense = |wn: &'static str,
+                     bn: &'static str,
+                     rows: usize,
+                     cols: usize,
+                     rows_p: usize,
+                     cols_p: usize| {
+            let w = RowMajor {
+                data: tensor(policy, wn)?,
+                rows,
+                cols,
+            };
+            let b = tensor(policy, bn)?;
+            Ok::<_, LoadError>(PanelLinear::pack(
+                rows_p,
+                cols_p,
+                |r, k| w.at(r, k),
+                |r| b.get(r).copied().unwrap_or(0.0),
+            ))
+        };
+        let fc1 = dense("fc1.weight", "fc1.bias", f1, h, f1p, hp)?;
+        let fc2 = dense("fc2.weight", "fc2.bias", f2, f1, f2p, f1p)?;
+
+        let mw = RowMajor {
+            data: tensor(policy, "actor.mean.weight")?,
+            rows: ACTION_DIM,
+            cols: f2,
+        };
+        let mut mean_w = vec![0.0f32; ACTION_DIM * f2p];
+        for (a, row) in mean_w.chunks_exact_mut(f2p).enumerate() {
+            for (k, v) in row.iter_mut().enumerate() {
+                *v = mw.at(a, k);
+            }
+        }
+        let mut mean_b = [0.0f32; ACTION_DIM];
+        for (v, &b) in mean_b.iter_mut().zip(tensor(policy, "actor.mean.bias")?) {
+            *v = b;
+        }
+        let mut log_std = [0.0f32; ACTION_DIM];
+        for (v, &s) in log_std.iter_mut().zip(tensor(policy, "actor.log_std")?) {
+            *v = s;
+        }
+        let cw = tensor(policy, "critic.weight")?;
+        let mut value_w = vec![0.0f32; f2p];
+        for (v, &w) in value_w.iter_mut().zip(cw) {
+            *v = w;
+        }
+        let value_b = tensor(policy, "critic.bias")?
+            .first()
+            .copied()
+            .unwrap_or(0.0);
+
+        Ok(Self {
+            dims,
+            action: policy.action,
+            tick_period_ns: policy.tick_period_ns,
+            log_std,
+            encoder,
+            lstm,
+            fc1,
+            fc2,
+            mean_w: mean_w.into_boxed_slice(),
+            mean_b,
+            value_w: value_w.into_boxed_slice(),
+            value_b,
+            xh: vec![0.0; xi + hp].into_boxed_slice(),
+            c: vec![0.0; hp].into_boxed_slice(),
+            h_next: vec![0.0; hp].into_boxed_slice(),
+            y1: vec![0.0; f1p].into_boxed_slice(),
+            y2: vec![0.0; f2p].into_boxed_slice(),
+        })
+    }
+
+    /// Zeroes the recurrent state `(h, c)`: the state at an episode start.
+    pub fn reset(&mut self) {
+        self.xh.iter_mut().for_each(|v| *v = 0.0);
+        self.c.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    /// One tick: reads the observation, updates `(h, c)` and returns the Gaussian mean
+    /// (normalised action space, unclipped) and the value estimate. Allocation-free.
+    /// Non-finite results are returned as they are, for the caller to judge.
+    pub fn step(&mut self, obs: &[f32; OBS_DIM]) -> ([f32; ACTION_DIM], f32) {
+        let xi = self.dims.xi;
+        {
+            let (x_in, _) = self.xh.split_at_mut(xi.min(self.xh.len()));
+            match &self.encoder {
+                Some(enc) => enc.forward_tanh(obs, x_in),
+                None => x_in.iter_mut().zip(obs).for_each(|(d, &s)| *d = s),
+            }
+        }
+
+        // LSTM: one gate-interleaved panel per UNITS_PER_PANEL hidden units.
+        let u = UNITS_PER_PANEL;
+        let xh: &[f32] = &self.xh;
+        let panels = self
+            .lstm
+            .w
+            .chunks_exact(self.lstm.cols)
+            .zip(&*self.lstm.b)
+            .zip(self.c.chunks_exact_mut(u))
+            .zip(self.h_next.chunks_exact_mut(u));
+        for (((pw, pb), c), h_next) in panels {
+            let z = panel_dot(pw, pb, xh);
+            let (gates, _) = z.as_chunks::<UNITS_PER_PANEL>();
+            if let [zi, zf, zg, zo] = gates {
+                for (((((c, h), &zi), &zf), &zg), &zo) in c
+                    .iter_mut()
+                    .zip(h_next.iter_mut())
+                    .zip(zi)
+                    .zip(zf)
+                    .zip(zg)
+                    .zip(zo)
+                {
+                    let cn = sigmoid(zf) * *c + sigmoid(zi) * tanh(zg);
+                    *c = cn;
+                    *h = sigmoid(zo) * tanh(cn);
+                }
+            }
+        }
+        if let Some(h) = self.xh.get_mut(xi..) {
+            h.iter_mut().zip(&*self.h_next).for_each(|(d, &s)| *d = s);
+        }
+
+        let h = self.xh.get(xi..).unwrap_or(&[]);
+        self.fc1.forward_tanh(h, &mut self.y1);
+        self.fc2.forward_tanh(&self.y1, &mut self.y2);
+        let mut mean = self.mean_b;
+        for (m, row) in mean.iter_mut().zip(self.mean_w.chunks_exact(self.dims.f2p)) {
+            *m += dot(row, &self.y2);
+        }
+        let value = self.value_b + dot(&self.value_w, &self.y2);
+        (mean, value)
+    }
+
+    /// The hidden state `h` `[H]` after the latest step.
+    pub fn hidden_state(&self) -> &[f32] {
+        let (xi, h) = (self.dims.xi, self.dims.hidden);
+        self.xh.get(xi..xi + h).unwrap_or(&[])
+    }
+
+    /// The cell state `c` `[H]` after the latest step.
+    pub fn cell_state(&self) -> &[f32] {
+        self.c.get(..self.dims.hidden).unwrap_or(&[])
+    }
+
+    /// The network's dimensions.
+    pub fn dims(&self) -> NetworkDims {
+        self.dims
+    }
+
+    /// The action scaling recorded in the policy file.
+    pub fn action_spec(&self) -> ActionSpec {
+        self.action
+    }
+
+    /// The decision period recorded in the policy file, ns.
+    pub fn tick_period_ns(&self) -> u64 {
+        self.tick_period_ns
+    }
+
+    /// The policy's learned `log_std` (not used by the deterministic action).
+    pub fn log_std(&self) -> [f32; ACTION_DIM] {
+        self.log_std
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn activation_accuracy() {
+        let (mut wt, mut ws) = (0.0f64, 0.0f64);
+        let grid = (-200_000..=200_000)
+            .map(|k| k as f32 * 1e-4)
+            .chain((-1000..=1000).map(|k| k as f32 * 0.1))
+            .chain((-50..=50).map(|k| k as f32 * 1e-7));
+        for x in grid {
+            let t = f64::from(x).tanh();
+            wt = wt.max((f64::from(tanh(x)) - t).abs());
+            let s = 1.0 / (1.0 + (-f64::from(x)).exp());
+            ws = ws.max((f64::from(sigmoid(x)) - s).abs());
+        }
+        assert!(wt < 3e-7, "tanh abs error {wt:e}");
+        assert!(ws < 3e-7, "sigmoid abs error {ws:e}");
+        assert_eq!((tanh(100.0), tanh(-100.0)), (1.0, -1.0));
+        assert_eq!((sigmoid(1000.0), sigmoid(-1000.0)), (1.0, 0.0));
+        assert!(tanh(f32::NAN).is_nan() && sigmoid(f32::NAN).is_nan());
+        assert_eq!(tanh(0.0), 0.0);
+    }
+
+    #[test]
+    fn panel_layout_constants() {
+        assert_eq!(PANEL % 8, 0);
+        assert_eq!(UNITS_PER_PANEL * 4, PANEL);
+        assert_eq!(round_up(98, PANEL), 128);
+        assert_eq!(round_up(128, PANEL), 128);
+        assert_eq!(round_up(1, UNITS_PER_PANEL), UNITS_PER_PANEL);
+    }
+}

@@ -1,0 +1,331 @@
+//! The autopilot tick end to end: start-up, wire decoding paths, hold, failsafe and
+//! recovery (with the LSTM reset), the shield in the loop, command and status fields,
+//! and determinism (record A == record B == replay of A).
+
+mod common;
+
+use common::{
+    boxed_in, clutter, config, constant_policy, head_on, open_water, quay_ahead, small_policy,
+    trigger_policy,
+};
+use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig, FrameInput};
+use portpilot_protocol::messages::SensorFrame;
+use portpilot_protocol::{Command, Mode, Reasons, TICK_PERIOD_NS, WireMessage};
+
+const T: u64 = TICK_PERIOD_NS;
+
+fn bytes(f: &SensorFrame) -> Vec<u8> {
+    let mut b = vec![0u8; SensorFrame::WIRE_LEN];
+    f.encode(&mut b).unwrap();
+    b
+}
+
+fn straight_pilot() -> Autopilot {
+    // Mean [0, 0.6]: yaw 0, surge 0.5 * 1.6 * 2.5 = 2 m/s.
+    Autopilot::from_policy(&constant_policy(0.0, 0.6), config()).unwrap()
+}
+
+/// Ticks `n` open-water frames (seq `seq..`, ticks `tick..`) and returns the last command.
+fn feed_open(ap: &mut Autopilot, tick: u64, seq: u64, n: u64) -> Command {
+    let mut c = Command::default();
+    for k in 0..n {
+        c = ap.tick(
+            (tick + k) * T,
+            FrameInput::Bytes(&bytes(&open_water(seq + k, 2.0))),
+        );
+    }
+    c
+}
+
+#[test]
+fn starts_in_failsafe_and_goes_autonomous_after_four_frames() {
+    let mut ap = straight_pilot();
+    let c = ap.tick(0, FrameInput::Nothing);
+    assert_eq!(c.mode, Mode::Failsafe);
+    assert_eq!(c.reasons, Reasons::STALE_SENSORS);
+    assert_eq!((c.yaw_rate, c.surge_speed), (0.0, 0.0));
+    assert_eq!((c.seq, c.sensor_seq, c.vessel_id), (1, 0, 1));
+    for k in 1..=3 {
+        let c = ap.tick(k * T, FrameInput::Bytes(&bytes(&open_water(k, 2.0))));
+        assert_eq!(c.mode, Mode::Failsafe, "tick {k}");
+        assert_eq!(c.reasons, Reasons::STALE_SENSORS.with(Reasons::RECOVERING));
+        assert_eq!(c.sensor_seq, 0, "no frame has driven the policy yet");
+    }
+    let c = ap.tick(4 * T, FrameInput::Bytes(&bytes(&open_water(4, 2.0))));
+    assert_eq!(c.mode, Mode::Autonomous);
+    assert_eq!(c.reasons, Reasons::NONE);
+    assert!(
+        (c.yaw_rate - 0.0).abs() < 1e-6 && (c.surge_speed - 2.0).abs() < 1e-5,
+        "{c:?}"
+    );
+    assert_eq!((c.seq, c.stamp_ns, c.sensor_seq), (5, 4 * T, 4));
+    assert!(c.validate().is_ok());
+    let s = ap.status();
+    assert_eq!((s.ticks, s.frames_ok, s.failsafe_ticks), (5, 4, 4));
+    assert_eq!(s.mode, Mode::Autonomous);
+}
+
+#[test]
+fn wire_failures_are_told_apart_and_counted() {
+    let mut ap = straight_pilot();
+    feed_open(&mut ap, 0, 1, 4);
+    let good = bytes(&open_water(5, 2.0));
+    // CRC: one flipped bit in the body.
+    let mut crc = good.clone();
+    crc[100] ^= 0x10;
+    let c = ap.tick(4 * T, FrameInput::Bytes(&crc));
+    assert_eq!(c.mode, Mode::Autonomous, "one bad frame is held over");
+    // Malformed: truncated, and another vessel's frame.
+    ap.tick(5 * T, FrameInput::Bytes(&good[..good.len() - 1]));
+    let mut other = open_water(5, 2.0);
+    other.vessel_id = 2;
+    ap.tick(6 * T, FrameInput::Bytes(&bytes(&other)));
+    let s = ap.status();
+    assert_eq!((s.frames_crc, s.frames_malformed), (1, 2));
+    // Invalid: a NaN field with a correct CRC latches at once.
+    let mut nan = open_water(5, 2.0);
+    nan.own.u = f32::NAN;
+    let mut b = vec![0u8; SensorFrame::WIRE_LEN];
+    nan.encode_unvalidated(&mut b).unwrap();
+    let c = ap.tick(7 * T, FrameInput::Bytes(&b));
+    assert_eq!(c.mode, Mode::Failsafe);
+    assert!(c.reasons.contains(Reasons::INVALID_FRAME) && c.reasons.contains(Reasons::CRC_FAILURE));
+    assert_eq!(ap.status().frames_invalid, 1);
+    // The same through the in-process path.
+    let c = ap.tick_frame(8 * T, &nan);
+    assert!(c.reasons.contains(Reasons::INVALID_FRAME));
+    assert_eq!(ap.status().frames_invalid, 2);
+    let c = ap.tick_frame(9 * T, &other);
+    assert_eq!(c.mode, Mode::Failsafe);
+    assert_eq!(ap.status().frames_malformed, 3);
+}
+
+#[test]
+fn no_new_frame_holds_the_last_command_until_stale() {
+    let mut ap = straight_pilot();
+    let last = feed_open(&mut ap, 0, 1, 4);
+    for k in 4..=6 {
+        let c = ap.tick(k * T, FrameInput::Nothing);
+        assert_eq!(
+            (c.yaw_rate, c.surge_speed, c.mode),
+            (last.yaw_rate, last.surge_speed, last.mode)
+        );
+        assert_eq!(c.sensor_seq, 4);
+        assert_eq!(c.stamp_ns, k * T);
+    }
+    let c = ap.tick(7 * T, FrameInput::Nothing);
+    assert_eq!(c.mode, Mode::Failsafe);
+    assert_eq!(c.reasons, Reasons::STALE_SENSORS);
+    assert_eq!(ap.status().stale_events, 1);
+}
+
+#[test]
+fn recovery_restarts_the_policy_from_a_zero_state() {
+    // A recurrent policy whose output depends on its history.
+    let p = small_policy(21);
+    let frames: Vec<SensorFrame> = (1..=40)
+        .map(|s| {
+            let mut f = open_water(s, 1.0 + 0.02 * s as f32);
+            f.own.r = 0.01 * (s % 7) as f32;
+            f
+        })
+        .collect();
+    let mut a = Autopilot::from_policy(&p, config()).unwrap();
+    for (k, f) in frames.iter().take(20).enumerate() {
+        a.tick_frame(k as u64 * T, f);
+    }
+    // A fault, then recovery on frames 21..=24: the release tick runs on frame 24.
+    let mut bad = frames[20];
+    bad.goal_x = f32::INFINITY;
+    a.tick_frame(20 * T, &bad);
+    let mut released = Command::default();
+    for (k, f) in frames[20..24].iter().enumerate() {
+        released = a.tick_frame((21 + k) as u64 * T, f);
+    }
+    assert_eq!(released.mode, Mode::Autonomous);
+    // A fresh autopilot released on the same frame gives the same command.
+    let mut b = Autopilot::from_policy(&p, config()).unwrap();
+    let mut fresh = Command::default();
+    for (k, f) in frames[20..24].iter().enumerate() {
+        fresh = b.tick_frame(k as u64 * T, f);
+    }
+    assert_eq!(fresh.mode, Mode::Autonomous);
+    assert_eq!(
+        (released.yaw_rate.to_bits(), released.surge_speed.to_bits()),
+        (fresh.yaw_rate.to_bits(), fresh.surge_speed.to_bits())
+    );
+    assert_eq!(a.network().hidden_state(), b.network().hidden_state());
+}
+
+#[test]
+fn the_shield_acts_inside_the_tick() {
+    let mut ap = straight_pilot();
+    feed_open(&mut ap, 0, 1, 4);
+    let c = ap.tick_frame(4 * T, &head_on(5, 2.0, 60.0, 2.0));
+    assert_eq!(c.mode, Mode::ShieldOverride);
+    assert!(c.reasons.contains(Reasons::SHIELD_VESSEL));
+    assert!(c.yaw_rate < 0.0);
+    let c = ap.tick_frame(5 * T, &quay_ahead(6, 2.0, 15.0));
+    assert_eq!(c.mode, Mode::ShieldOverride);
+    assert!(c.reasons.contains(Reasons::SHIELD_LAND));
+    let c = ap.tick_frame(6 * T, &boxed_in(7, 2.5, 4.0, false));
+    assert!(c.reasons.contains(Reasons::SHIELD_NO_SAFE));
+    assert_eq!(c.surge_speed, 0.0);
+    // A held tick keeps the override (and counts it).
+    let h = ap.tick(7 * T, FrameInput::Nothing);
+    assert_eq!((h.mode, h.reasons), (c.mode, c.reasons));
+    let c = ap.tick_frame(8 * T, &open_water(8, 2.0));
+    assert_eq!(c.mode, Mode::Autonomous);
+    assert_eq!(ap.status().shield_overrides, 4);
+    assert!(ap.last_shield_decision().is_some());
+    // Disabled, the same head-on passes through.
+    let cfg = AutopilotConfig {
+        shield_enabled: false,
+        ..config()
+    };
+    let mut raw = Autopilot::from_policy(&constant_policy(0.0, 0.6), cfg).unwrap();
+    for k in 0..4 {
+        raw.tick_frame(k * T, &open_water(k + 1, 2.0));
+    }
+    let c = raw.tick_frame(4 * T, &head_on(5, 2.0, 60.0, 2.0));
+    assert_eq!(c.mode, Mode::Autonomous);
+}
+
+#[test]
+fn non_finite_policy_output_is_a_failsafe_and_recovers() {
+    let mut ap = Autopilot::from_policy(&trigger_policy(), config()).unwrap();
+    let c = feed_open(&mut ap, 0, 1, 4);
+    assert_eq!(c.mode, Mode::Autonomous);
+    assert!((c.surge_speed - 2.0).abs() < 1e-5);
+    let c = ap.tick_frame(4 * T, &clutter(5));
+    assert_eq!(c.mode, Mode::Failsafe);
+    assert_eq!(c.reasons, Reasons::POLICY_NON_FINITE);
+    assert!(c.yaw_rate.is_finite() && c.surge_speed.is_finite());
+    assert_eq!(ap.status().policy_non_finite, 1);
+    assert!(
+        ap.network().hidden_state().iter().all(|&h| h == 0.0),
+        "poisoned state reset"
+    );
+    let c = feed_open(&mut ap, 5, 6, 4);
+    assert_eq!(c.mode, Mode::Autonomous);
+}
+
+#[test]
+fn sequence_faults_through_the_tick() {
+    let mut ap = straight_pilot();
+    feed_open(&mut ap, 0, 10, 4);
+    let c = ap.tick(4 * T, FrameInput::Bytes(&bytes(&open_water(3, 2.0))));
+    assert_eq!(c.reasons, Reasons::SEQ_BACKWARDS);
+    let c = feed_open(&mut ap, 5, 4, 4);
+    assert_eq!(c.mode, Mode::Autonomous, "the restarted source recovers");
+    let same = bytes(&open_water(7, 2.0)); // the last fresh frame, repeated
+    let mut last = Command::default();
+    for k in 9..12 {
+        last = ap.tick(k * T, FrameInput::Bytes(&same));
+    }
+    assert_eq!(last.reasons, Reasons::SEQ_STUCK);
+    let s = ap.status();
+    assert_eq!((s.stuck_events, s.frames_out_of_order), (1, 4));
+}
+
+#[test]
+fn record_a_equals_record_b_equals_replay_of_a() {
+    let p = small_policy(5);
+    let script: Vec<Option<Vec<u8>>> = (0..400u64)
+        .map(|k| match k % 23 {
+            5 | 6 => None,
+            9 => {
+                let mut b = bytes(&head_on(k, 2.0, 60.0, 2.0));
+                b[50] ^= 1;
+                Some(b)
+            }
+            11..=14 => Some(bytes(&head_on(k, 2.0, 80.0 - k as f32 % 23.0, 2.0))),
+            17 => Some(bytes(&quay_ahead(k, 2.0, 15.0))),
+            _ => Some(bytes(&open_water(k, 1.5))),
+        })
+        .collect();
+    let run = |ap: &mut Autopilot| -> Vec<Command> {
+        script
+            .iter()
+            .enumerate()
+            .map(|(k, b)| {
+                let input = b.as_deref().map_or(FrameInput::Nothing, FrameInput::Bytes);
+                ap.tick(k as u64 * T, input)
+            })
+            .collect()
+    };
+    let mut a = Autopilot::from_policy(&p, config()).unwrap();
+    let rec_a = run(&mut a);
+    let mut b = Autopilot::from_policy(&p, config()).unwrap();
+    let rec_b = run(&mut b);
+    let bits = |r: &[Command]| -> Vec<(u32, u32, u8, u32, u64)> {
+        r.iter()
+            .map(|c| {
+                (
+                    c.yaw_rate.to_bits(),
+                    c.surge_speed.to_bits(),
+                    c.mode as u8,
+                    c.reasons.0,
+                    c.sensor_seq,
+                )
+            })
+            .collect()
+    };
+    assert_eq!(bits(&rec_a), bits(&rec_b));
+    assert_eq!(a.status(), b.status());
+    // Replay: the commands of A encoded and decoded, and A's inputs re-run.
+    let mut replay = Autopilot::from_policy(&p, config()).unwrap();
+    let rec_r = run(&mut replay);
+    assert_eq!(bits(&rec_a), bits(&rec_r));
+    let mut buf = vec![0u8; Command::WIRE_LEN];
+    for c in &rec_a {
+        c.encode(&mut buf).unwrap();
+        assert_eq!(Command::decode(&buf).unwrap(), *c);
+    }
+    let modes: Vec<Mode> = rec_a.iter().map(|c| c.mode).collect();
+    assert!(modes.contains(&Mode::Autonomous) && modes.contains(&Mode::Failsafe));
+}
+
+#[test]
+fn status_round_trips_the_wire_and_records_timing() {
+    let mut ap = straight_pilot();
+    feed_open(&mut ap, 0, 1, 6);
+    ap.record_timing(1234, false);
+    ap.record_timing(999, true);
+    let s = ap.status();
+    assert_eq!((s.last_tick_ns, s.max_tick_ns, s.overruns), (999, 1234, 1));
+    assert_eq!((s.seq, s.stamp_ns, s.vessel_id), (6, 5 * T, 1));
+    let mut buf = vec![0u8; portpilot_protocol::Status::WIRE_LEN];
+    s.encode(&mut buf).unwrap();
+    assert_eq!(portpilot_protocol::Status::decode(&buf).unwrap(), s);
+}
+
+#[test]
+fn every_command_is_finite_and_valid_under_random_inputs() {
+    let p = small_policy(9);
+    let mut ap = Autopilot::from_policy(&p, config()).unwrap();
+    let mut rng = common::Rng(77);
+    for k in 0..3000u64 {
+        let mut f = open_water(k + 1, rng.range(0.0, 3.0));
+        f.own.r = rng.range(-0.5, 0.5);
+        for t in f.tracks.iter_mut().take((k % 4) as usize) {
+            t.dx = rng.range(-150.0, 150.0);
+            t.dy = rng.range(-150.0, 150.0);
+            t.dvx = rng.range(-4.0, 4.0);
+            t.dvy = rng.range(-4.0, 4.0);
+            t.age_s = rng.range(0.0, 5.0);
+            t.valid = true;
+        }
+        for r in f.radar.iter_mut() {
+            if rng.unit() < 0.2 {
+                *r = rng.range(0.0, 200.0);
+            }
+        }
+        let c = match k % 50 {
+            7 => ap.tick(k * T, FrameInput::Nothing),
+            13 => ap.tick(k * T, FrameInput::Bytes(&[1, 2, 3])),
+            _ => ap.tick_frame(k * T, &f),
+        };
+        assert!(c.validate().is_ok(), "tick {k}: {c:?}");
+    }
+}

@@ -1,0 +1,356 @@
+//! Ignored micro-benchmarks of the tick with a hidden-128 policy (encoder 128, fc
+//! 128/128, the trainer's default), 100 000 ticks each. Run in release:
+//! `cargo test -p portpilot-onboard --release -- --ignored --nocapture`.
+
+mod common;
+
+use common::{Rng, config, random_obs, random_policy};
+use portpilot_onboard::autopilot::{Autopilot, FrameInput};
+use portpilot_onboard::lstm::Network;
+use portpilot_onboard::shield::{Shield, ShieldConfig};
+use portpilot_protocol::messages::{OwnState, SensorFrame, Track};
+use portpilot_protocol::{Mode, RADAR_MAX_RANGE_M, RADAR_SECTORS, TICK_PERIOD_NS, WireMessage};
+use std::time::Instant;
+
+/// The benchmarks take turns: run in parallel on two cores they would time each other.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+const TICKS: usize = 100_000;
+const WARMUP: usize = 5_000;
+
+fn report(name: &str, mut ns: Vec<u64>) -> [f64; 4] {
+    ns.sort_unstable();
+    let at = |q: f64| ns[((ns.len() as f64 - 1.0) * q).round() as usize] as f64 / 1e3;
+    let r = [
+        at(0.5),
+        at(0.99),
+        at(0.999),
+        *ns.last().unwrap() as f64 / 1e3,
+    ];
+    println!(
+        "{name}: p50 {:.2} us, p99 {:.2} us, p99.9 {:.2} us, max {:.2} us ({} samples)",
+        r[0],
+        r[1],
+        r[2],
+        r[3],
+        ns.len()
+    );
+    r
+}
+
+/// Frame `k` of a looping 240-tick port transit: own ship north at 2 m/s toward a quay
+/// 420 m ahead; a target coming the other way 5 m to port; a crossing target from
+/// starboard; two distant tracks; radar returns of the quay and the hulls; light noise.
+fn transit_frame(k: usize, rng: &mut Rng) -> SensorFrame {
+    let t = (k % 240) as f32 * 0.5;
+    let y = 2.0 * t;
+    let mut f = SensorFrame {
+        vessel_id: 1,
+        seq: k as u64 + 1,
+        stamp_ns: (k as u64 + 1) * TICK_PERIOD_NS,
+        own: OwnState {
+            x: rng.range(-0.2, 0.2),
+            y,
+            psi: core::f32::consts::FRAC_PI_2 + rng.range(-0.02, 0.02),
+            u: 2.0 + rng.range(-0.05, 0.05),
+            v: rng.range(-0.05, 0.05),
+            r: rng.range(-0.01, 0.01),
+        },
+        goal_x: 0.0,
+        goal_y: 400.0,
+        ..SensorFrame::default()
+    };
+    let targets = [
+        (-5.0, 200.0 - 1.5 * t, 0.0, -1.5),
+        (120.0 - 2.0 * t, 110.0, -2.0, 0.0),
+        (-150.0, 60.0 + 0.5 * t, 0.0, 0.5),
+        (180.0, 300.0, 0.0, 0.0),
+    ];
+    let mut n = 0;
+    for (tx, ty, vx, vy) in targets {
+        let (dx, dy) = (tx - f.own.x, ty - y);
+        if dx.hypot(dy) < RADAR_MAX_RANGE_M {
+            f.tracks[n] = Track {
+                dx,
+                dy,
+                dvx: vx,
+                dvy: vy - 2.0,
+                age_s: rng.range(0.0, 1.0),
+                valid: true,
+            };
+            n += 1;
+            let bearing = (dx.atan2(dy)).rem_euclid(core::f32::consts::TAU);
+            let s = portpilot_protocol::messages::radar_sector_of(bearing);
+            f.radar[s] = f.radar[s].min(dx.hypot(dy) - 1.0);
+        }
+    }
+    let quay = 420.0 - y;
+    for (i, r) in f.radar.iter_mut().enumerate() {
+        let c = (i as f32 * core::f32::consts::TAU / RADAR_SECTORS as f32).cos();
+        if c > 0.05 {
+            *r = r.min((quay / c).min(RADAR_MAX_RANGE_M));
+        }
+    }
+    f.boundary[0] = quay.min(100.0);
+    f
+}
+
+#[test]
+#[ignore]
+fn bench_tick_hidden_128() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let p = random_policy(128, 128, [128, 128], 1);
+    let mut ap = Autopilot::from_policy(&p, config()).unwrap();
+    let mut rng = Rng(3);
+    let frames: Vec<Vec<u8>> = (0..2400)
+        .map(|k| {
+            let f = transit_frame(k, &mut rng);
+            let mut b = vec![0u8; SensorFrame::WIRE_LEN];
+            f.encode(&mut b).unwrap();
+            b
+        })
+        .collect();
+    let mut times = Vec::with_capacity(TICKS);
+    let mut override_times = Vec::new();
+    let mut overrides = 0usize;
+    let mut no_safe = 0usize;
+    let mut wire = vec![0u8; SensorFrame::WIRE_LEN];
+    for k in 0..TICKS + WARMUP {
+        // Re-stamp the sequence so the stream is always fresh (outside the timing).
+        let mut f = SensorFrame::decode(&frames[k % frames.len()]).unwrap();
+        f.seq = k as u64 + 1;
+        f.stamp_ns = f.seq * TICK_PERIOD_NS;
+        f.encode(&mut wire).unwrap();
+        let now = k as u64 * TICK_PERIOD_NS;
+        let t0 = Instant::now();
+        let c = ap.tick(now, FrameInput::Bytes(&wire));
+        let dt = t0.elapsed().as_nanos() as u64;
+        ap.record_timing(dt, false);
+        if k >= WARMUP {
+            times.push(dt);
+            if c.mode == Mode::ShieldOverride {
+                overrides += 1;
+                no_safe += usize::from(
+                    c.reasons
+                        .contains(portpilot_protocol::Reasons::SHIELD_NO_SAFE),
+                );
+                override_times.push(dt);
+            }
+        }
+    }
+    let r = report("tick (decode+failsafe+observe+LSTM-128+shield)", times);
+    report("  of which shield-override ticks", override_times);
+    println!(
+        "  shield overrides in {:.1} % of ticks ({:.1} % with no safe candidate); status max_tick_ns {}",
+        100.0 * overrides as f64 / TICKS as f64,
+        100.0 * no_safe as f64 / TICKS as f64,
+        ap.status().max_tick_ns
+    );
+    assert!(r[0] < 1000.0, "p50 above 1 ms: not a release build?");
+}
+
+#[test]
+#[ignore]
+fn bench_network_step_hidden_128() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let p = random_policy(128, 128, [128, 128], 1);
+    let mut net = Network::new(&p).unwrap();
+    let mut rng = Rng(7);
+    let obs: Vec<_> = (0..64).map(|_| random_obs(&mut rng)).collect();
+    let mut times = Vec::with_capacity(TICKS);
+    let mut sink = 0.0f32;
+    for k in 0..TICKS + WARMUP {
+        let o = &obs[k % obs.len()];
+        let t0 = Instant::now();
+        let (m, v) = net.step(o);
+        let dt = t0.elapsed().as_nanos() as u64;
+        sink += m[0] + v;
+        if k >= WARMUP {
+            times.push(dt);
+        }
+    }
+    report("network step alone (E=H=F1=F2=128)", times);
+    assert!(sink.is_finite());
+}
+
+#[test]
+#[ignore]
+fn bench_shield_worst_case() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // Every tick is a no-safe search over all candidates (boxed in, one target close).
+    let mut sh = Shield::new(ShieldConfig::default()).unwrap();
+    let mut rng = Rng(5);
+    let mut times = Vec::with_capacity(TICKS);
+    for k in 0..TICKS + WARMUP {
+        let mut f = common::boxed_in(1, 2.5, 4.0 + rng.range(0.0, 0.5), true);
+        f.tracks[0] = Track {
+            dx: 3.0,
+            dy: 20.0,
+            dvx: 0.0,
+            dvy: -3.0,
+            age_s: 0.5,
+            valid: true,
+        };
+        let t0 = Instant::now();
+        let d = sh.check(&f, 0.0, 2.0);
+        let dt = t0.elapsed().as_nanos() as u64;
+        assert!(d.overridden);
+        if k >= WARMUP {
+            times.push(dt);
+        }
+    }
+    report("shield, no-safe search every tick", times);
+}
+
+#[test]
+#[ignore]
+fn bench_shield_head_on_override() {
+    // Every tick overrides a straight course into a head-on target at 40..70 m.
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut sh = Shield::new(ShieldConfig::default()).unwrap();
+    let mut rng = Rng(9);
+    let mut times = Vec::with_capacity(TICKS);
+    for k in 0..TICKS + WARMUP {
+        let f = common::head_on(1, 2.0, rng.range(40.0, 70.0), rng.range(1.5, 2.5));
+        let t0 = Instant::now();
+        let d = sh.check(&f, 0.0, 2.0);
+        let dt = t0.elapsed().as_nanos() as u64;
+        assert!(d.overridden);
+        if k >= WARMUP {
+            times.push(dt);
+        }
+    }
+    report("shield, head-on override every tick", times);
+}
+
+/// A closed-loop port transit: the own ship answers the commands (first-order yaw rate
+/// and surge, time constants 1 s), meets a head-on target and a crossing target and
+/// approaches a quay; the scenario restarts every 240 ticks (the frame sequence runs on);
+/// the frames are built from the resulting state.
+struct ClosedLoop {
+    x: f32,
+    y: f32,
+    psi: f32,
+    u: f32,
+    r: f32,
+    t: f32,
+}
+
+impl ClosedLoop {
+    fn new() -> Self {
+        Self {
+            x: 0.0,
+            y: 0.0,
+            psi: core::f32::consts::FRAC_PI_2,
+            u: 2.0,
+            r: 0.0,
+            t: 0.0,
+        }
+    }
+
+    fn frame(&self, seq: u64, rng: &mut Rng) -> SensorFrame {
+        let (vx, vy) = (self.u * self.psi.cos(), self.u * self.psi.sin());
+        let mut f = SensorFrame {
+            vessel_id: 1,
+            seq,
+            stamp_ns: seq * TICK_PERIOD_NS,
+            own: OwnState {
+                x: self.x,
+                y: self.y,
+                psi: portpilot_protocol::frame::wrap_pi(self.psi),
+                u: self.u,
+                v: 0.0,
+                r: self.r,
+            },
+            goal_x: 0.0,
+            goal_y: 400.0,
+            ..SensorFrame::default()
+        };
+        let t = self.t;
+        let targets = [
+            (3.0, 160.0 - 1.5 * t, 0.0, -1.5),
+            (140.0 - 2.0 * t, 120.0, -2.0, 0.0),
+            (-150.0, 60.0 + 0.5 * t, 0.0, 0.5),
+        ];
+        let mut n = 0;
+        for (tx, ty, tvx, tvy) in targets {
+            let (dx, dy) = (tx - self.x, ty - self.y);
+            let d = dx.hypot(dy);
+            if d < RADAR_MAX_RANGE_M && d > 1.5 {
+                f.tracks[n] = Track {
+                    dx,
+                    dy,
+                    dvx: tvx - vx,
+                    dvy: tvy - vy,
+                    age_s: rng.range(0.0, 1.0),
+                    valid: true,
+                };
+                n += 1;
+                let b = portpilot_protocol::frame::relative_bearing_cw(dx, dy, self.psi);
+                let s = portpilot_protocol::messages::radar_sector_of(b);
+                f.radar[s] = f.radar[s].min(d - 1.0);
+            }
+        }
+        // The quay along y = 420 m.
+        for (i, r) in f.radar.iter_mut().enumerate() {
+            let b = i as f32 * core::f32::consts::TAU / RADAR_SECTORS as f32;
+            let dir = self.psi - b;
+            let dy = dir.sin();
+            if dy > 0.05 {
+                *r = r.min(((420.0 - self.y) / dy).clamp(0.0, RADAR_MAX_RANGE_M));
+            }
+        }
+        f
+    }
+
+    fn advance(&mut self, yaw_rate: f32, surge: f32) {
+        let dt = 0.5;
+        let a = (-dt / 1.0f32).exp();
+        self.r = yaw_rate + (self.r - yaw_rate) * a;
+        self.u = surge + (self.u - surge) * a;
+        self.psi += self.r * dt;
+        self.x += self.u * self.psi.cos() * dt;
+        self.y += self.u * self.psi.sin() * dt;
+        self.t += dt;
+        if self.t >= 120.0 {
+            *self = Self::new();
+        }
+    }
+}
+
+#[test]
+#[ignore]
+fn bench_tick_closed_loop_hidden_128() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let p = random_policy(128, 128, [128, 128], 1);
+    let mut ap = Autopilot::from_policy(&p, config()).unwrap();
+    let mut world = ClosedLoop::new();
+    let mut rng = Rng(11);
+    let mut wire = vec![0u8; SensorFrame::WIRE_LEN];
+    let mut times = Vec::with_capacity(TICKS);
+    let (mut overrides, mut no_safe, mut failsafe) = (0usize, 0usize, 0usize);
+    for k in 0..TICKS + WARMUP {
+        let f = world.frame(k as u64 + 1, &mut rng);
+        f.encode(&mut wire).unwrap();
+        let t0 = Instant::now();
+        let c = ap.tick(k as u64 * TICK_PERIOD_NS, FrameInput::Bytes(&wire));
+        let dt = t0.elapsed().as_nanos() as u64;
+        world.advance(c.yaw_rate, c.surge_speed);
+        if k >= WARMUP {
+            times.push(dt);
+            overrides += usize::from(c.mode == Mode::ShieldOverride);
+            failsafe += usize::from(c.mode == Mode::Failsafe);
+            no_safe += usize::from(
+                c.reasons
+                    .contains(portpilot_protocol::Reasons::SHIELD_NO_SAFE),
+            );
+        }
+    }
+    report("tick, closed-loop transit (LSTM-128)", times);
+    println!(
+        "  overrides {:.1} % of ticks, no safe candidate {:.2} %, failsafe {:.2} %",
+        100.0 * overrides as f64 / TICKS as f64,
+        100.0 * no_safe as f64 / TICKS as f64,
+        100.0 * failsafe as f64 / TICKS as f64
+    );
+}

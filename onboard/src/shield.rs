@@ -58,6 +58,7 @@
 
 use crate::domain::ShipDomain;
 use portpilot_protocol::Reasons;
+use portpilot_protocol::frame::fast_atan2;
 use portpilot_protocol::frame::{world_to_body, wrap_2pi};
 use portpilot_protocol::messages::{
     BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTOR_WIDTH,
@@ -322,40 +323,13 @@ fn sin_cos(a: f32) -> (f32, f32) {
     }
 }
 
-/// `atan2(y, x)` in `(-pi, pi]` from a degree-11 odd minimax polynomial of `atan` on
-/// `[0, 1]` and octant symmetry: absolute error < 1e-5 rad (tested against the standard
-/// library), a few times cheaper than `f32::atan2`. It only picks a 10-degree radar
-/// sector, where such an error moves nothing but points on a sector's edge.
-#[inline]
-fn atan2_fast(y: f32, x: f32) -> f32 {
-    use core::f32::consts::{FRAC_PI_2, PI};
-    let (ax, ay) = (x.abs(), y.abs());
-    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
-    let a = lo / hi;
-    if a.is_nan() {
-        return 0.0; // the origin, or a NaN input (validated frames have none)
-    }
-    let s = a * a;
-    let p = 0.999_977_26
-        + s * (-0.332_623_47
-            + s * (0.193_543_46 + s * (-0.116_432_87 + s * (0.052_653_32 + s * -0.011_721_2))));
-    let mut r = a * p;
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
-    if y < 0.0 { -r } else { r }
-}
-
 /// The radar sector (centred on `i * 10 deg` clockwise from the bow) containing the
 /// body-frame point `(x, y)`, without the `fmod` of a general angle wrap.
 #[inline]
 fn sector_of_body_point(x: f32, y: f32) -> usize {
     // Clockwise bearing in (-pi, pi], shifted by half a sector, into [0, 2 pi].
     const PER_RAD: f32 = RADAR_SECTORS as f32 / core::f32::consts::TAU;
-    let b = atan2_fast(-y, x) + 0.5 * RADAR_SECTOR_WIDTH;
+    let b = fast_atan2(-y, x) + 0.5 * RADAR_SECTOR_WIDTH;
     let b = if b < 0.0 {
         b + core::f32::consts::TAU
     } else {
@@ -755,7 +729,7 @@ mod tests {
             for j in -200..=200 {
                 let (y, x) = (i as f32 * 0.37, j as f32 * 0.41);
                 let want = f64::from(y).atan2(f64::from(x));
-                let got = f64::from(atan2_fast(y, x));
+                let got = f64::from(fast_atan2(y, x));
                 let mut d = (got - want).abs();
                 if d > core::f64::consts::PI {
                     d = (d - core::f64::consts::TAU).abs(); // +-pi on the negative x axis
@@ -764,8 +738,8 @@ mod tests {
             }
         }
         assert!(worst < 1e-5, "max error {worst:e}");
-        assert_eq!(atan2_fast(0.0, 0.0), 0.0);
-        assert!(atan2_fast(f32::NAN, 1.0).abs() <= core::f32::consts::PI);
+        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
+        assert!(fast_atan2(f32::NAN, 1.0).abs() <= core::f32::consts::PI);
     }
 
     #[test]

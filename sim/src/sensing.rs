@@ -18,34 +18,6 @@ use portpilot_protocol::messages::{
 };
 use rand_distr::{Distribution, Normal};
 
-/// `atan2(y, x)` to within 1e-5 rad (a minimax polynomial on `[0, 1]` with octant
-/// reduction): far below the 10 degree sector width it decides, at a fraction of the
-/// cost of the libm call. Returns 0 for `(0, 0)`.
-#[inline]
-fn fast_atan2(y: f64, x: f64) -> f64 {
-    use core::f64::consts::{FRAC_PI_2, PI};
-    let (ax, ay) = (x.abs(), y.abs());
-    let (mn, mx) = if ax < ay { (ax, ay) } else { (ay, ax) };
-    if mx == 0.0 {
-        return 0.0;
-    }
-    let a = mn / mx;
-    let s = a * a;
-    let mut r = ((((-0.013_480_470 * s + 0.057_477_314) * s - 0.121_239_071) * s + 0.195_635_925)
-        * s
-        - 0.332_994_597)
-        * s
-        + 0.999_995_630;
-    r *= a;
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
-    if y < 0.0 { -r } else { r }
-}
-
 /// Marks the sectors covered by a circle at `(dx, dy)` (world-aligned offset from the
 /// sensor) of radius `r`, seen from heading `psi`, with its near-edge range.
 #[inline]
@@ -56,7 +28,8 @@ fn mark_circle(radar: &mut [f32; RADAR_SECTORS], dx: f64, dy: f64, r: f64, psi: 
         return;
     }
     // Bearing clockwise from the bow.
-    let bearing = (psi - fast_atan2(dy, dx)).rem_euclid(core::f64::consts::TAU);
+    let bearing = (psi - f64::from(portpilot_protocol::frame::fast_atan2(dy as f32, dx as f32)))
+        .rem_euclid(core::f64::consts::TAU);
     let q = r / d.max(1e-9);
     // Angular half-width asin(r / d); its series is exact to 1e-5 for small targets.
     let half = if q >= 1.0 {
@@ -208,19 +181,6 @@ impl World {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fast_atan2_matches_libm() {
-        for k in 0..20_000 {
-            let a = k as f64 * 0.000_314_159 * 2.0 - 6.3;
-            for r in [1e-3, 1.0, 250.0] {
-                let (y, x) = (r * a.sin(), r * a.cos());
-                let e = (fast_atan2(y, x) - y.atan2(x)).abs();
-                assert!(e < 1e-5, "atan2({y}, {x}): error {e}");
-            }
-        }
-        assert_eq!(fast_atan2(0.0, 0.0), 0.0);
-    }
 
     #[test]
     fn circle_marks_the_sectors_it_spans() {

@@ -134,18 +134,7 @@ impl Target {
     }
 }
 
-/// Wraps to `(-pi, pi]`.
-#[inline]
-pub fn wrap_pi(a: f64) -> f64 {
-    use core::f64::consts::{PI, TAU};
-    let mut w = a % TAU;
-    if w <= -PI {
-        w += TAU;
-    } else if w > PI {
-        w -= TAU;
-    }
-    w
-}
+pub use crate::vessel::wrap_pi;
 
 /// The scripted encounter types, in the order stage 1b cycles through them.
 pub const SCRIPTED: [Encounter; 5] = [

@@ -12,7 +12,7 @@
 //!   state before using it).
 //!
 //! Architecture invariant: a step allocates nothing (buffers are sized at construction;
-//! workers are spawned once and synchronised with barriers), and the results depend only
+//! workers are spawned once and synchronised by a spin-then-sleep gate), and the results depend only
 //! on the seed, never on the number of threads.
 
 use crate::map::Map;
@@ -22,8 +22,8 @@ use crate::stage::Stage;
 use crate::vessel::Demand;
 use crate::world::{World, WorldConfig};
 use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM, SensorFrame, observe};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Barrier, Mutex, MutexGuard};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 
 /// Seed of episode `k` of world `env` under a base seed (SplitMix64 finaliser).
@@ -154,9 +154,70 @@ impl Chunk {
 /// What the workers are told at each start barrier.
 struct Shared {
     chunks: Vec<Mutex<Chunk>>,
-    start: Barrier,
-    end: Barrier,
+    gate: Gate,
     stop: AtomicBool,
+}
+
+/// Spins this long for the other side before sleeping: a step's work is a few hundred
+/// microseconds, and waking a sleeping thread costs tens to hundreds of microseconds on a
+/// virtual machine, so a short spin keeps both cores busy while stepping, and a sleeping
+/// worker costs nothing while the trainer runs its update.
+const SPIN: std::time::Duration = std::time::Duration::from_micros(300);
+
+/// Start/finish signalling between the stepping thread and its workers: a generation
+/// counter that starts a step, a counter of workers that finished it; each side spins for
+/// [`SPIN`] and then blocks on the condition variable.
+struct Gate {
+    generation: AtomicU64,
+    finished: AtomicUsize,
+    lock: Mutex<()>,
+    wake: Condvar,
+}
+
+impl Gate {
+    fn new() -> Self {
+        Self {
+            generation: AtomicU64::new(0),
+            finished: AtomicUsize::new(0),
+            lock: Mutex::new(()),
+            wake: Condvar::new(),
+        }
+    }
+
+    /// Waits, spinning then sleeping, until `ready()`.
+    fn wait_until(&self, ready: impl Fn() -> bool) {
+        let t0 = std::time::Instant::now();
+        while !ready() {
+            if t0.elapsed() < SPIN {
+                std::hint::spin_loop();
+                continue;
+            }
+            let g = self.lock.lock().unwrap_or_else(|e| e.into_inner());
+            if ready() {
+                return;
+            }
+            // Timed, so a notification racing with this check only costs a millisecond.
+            let _ = self
+                .wake
+                .wait_timeout(g, std::time::Duration::from_millis(1));
+        }
+    }
+
+    /// Starts step `generation + 1` for every worker.
+    fn start(&self) -> u64 {
+        self.finished.store(0, Ordering::Release);
+        let g = self.generation.fetch_add(1, Ordering::AcqRel) + 1;
+        let _l = self.lock.lock().unwrap_or_else(|e| e.into_inner());
+        self.wake.notify_all();
+        g
+    }
+
+    /// A worker reports its step done.
+    fn finish(&self) {
+        self.finished.fetch_add(1, Ordering::AcqRel);
+        let _l = self.lock.lock().unwrap_or_else(|e| e.into_inner());
+        self.wake.notify_all();
+    }
 }
 
 fn lock(m: &Mutex<Chunk>) -> MutexGuard<'_, Chunk> {
@@ -266,8 +327,7 @@ impl Batch {
             env0 += n;
         }
         let shared = Arc::new(Shared {
-            start: Barrier::new(chunks.len()),
-            end: Barrier::new(chunks.len()),
+            gate: Gate::new(),
             stop: AtomicBool::new(false),
             chunks,
         });
@@ -275,15 +335,18 @@ impl Batch {
             .map(|c| {
                 let sh = Arc::clone(&shared);
                 std::thread::spawn(move || {
+                    let mut seen = 0u64;
                     loop {
-                        sh.start.wait();
+                        sh.gate
+                            .wait_until(|| sh.gate.generation.load(Ordering::Acquire) != seen);
+                        seen = sh.gate.generation.load(Ordering::Acquire);
                         if sh.stop.load(Ordering::Acquire) {
                             break;
                         }
                         if let Some(m) = sh.chunks.get(c) {
                             lock(m).step();
                         }
-                        sh.end.wait();
+                        sh.gate.finish();
                     }
                 })
             })
@@ -350,11 +413,15 @@ impl Batch {
             }
             a0 += n;
         }
-        self.shared.start.wait();
+        let workers = self.workers.len();
+        if workers > 0 {
+            self.shared.gate.start();
+        }
         if let Some(m) = self.shared.chunks.first() {
             lock(m).step();
         }
-        self.shared.end.wait();
+        let gate = &self.shared.gate;
+        gate.wait_until(|| gate.finished.load(Ordering::Acquire) >= workers);
         self.gather();
     }
 
@@ -391,7 +458,7 @@ impl Drop for Batch {
     fn drop(&mut self) {
         self.shared.stop.store(true, Ordering::Release);
         if !self.workers.is_empty() {
-            self.shared.start.wait();
+            self.shared.gate.start();
         }
         for h in self.workers.drain(..) {
             let _ = h.join();

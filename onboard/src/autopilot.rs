@@ -185,6 +185,7 @@ impl Autopilot {
                 Ok(()) => FrameEvent::Frame {
                     seq: self.rx.seq,
                     stamp_ns: self.rx.stamp_ns,
+                    mission: self.rx.mission,
                 },
                 Err(WireError::CrcMismatch { .. }) => FrameEvent::CrcError,
                 Err(WireError::NonFinite(_) | WireError::OutOfRange(_)) => FrameEvent::Invalid,
@@ -206,6 +207,7 @@ impl Autopilot {
             FrameEvent::Frame {
                 seq: frame.seq,
                 stamp_ns: frame.stamp_ns,
+                mission: frame.mission,
             }
         };
         self.process(now_ns, event)
@@ -298,6 +300,7 @@ impl Autopilot {
             frames_malformed: c.frames_malformed,
             frames_invalid: c.frames_invalid,
             frames_out_of_order: c.frames_out_of_order,
+            frames_missed: c.frames_missed,
             stale_events: c.stale_events,
             stuck_events: c.stuck_events,
             policy_non_finite: c.policy_non_finite,

@@ -23,10 +23,24 @@
 //! the previous command ([`Verdict::Hold`]), as it does when nothing new arrived, until the
 //! stale timeout decides.
 //!
-//! A frame that goes backwards re-bases the sequence (the source restarted, e.g. a new
-//! simulator episode), so the restarted stream can recover the vessel.
+//! A frame that goes backwards re-bases the sequence (the source restarted), so the
+//! restarted stream can recover the vessel.
+//!
+//! # Missions
+//!
+//! A frame whose `mission` differs from the last fresh frame's starts a new voyage: it is
+//! fresh whatever its `seq` and stamp (the source may restart both with the voyage), the
+//! sequence re-bases on it, and the tick runs the policy from a zero state
+//! ([`Verdict::Run`]`{ reset_policy: true }`). A new mission is not a fault and does not
+//! release a latch. Gaps in `seq` between fresh frames of one mission count in
+//! `frames_missed` (a lost frame is ridden out on the held command; staleness decides
+//! when too many are lost).
 //!
 //! # Latch and recovery
+//!
+//! The autopilot starts latched on "no frame yet". That is an absence, not a fault: the
+//! first fresh frame releases it at once and runs the policy from a zero state. Every
+//! later latch needs the full recovery count.
 //!
 //! Any cause latches the failsafe: every following tick commands the minimum-risk state
 //! ([`MIN_RISK_YAW_RATE`], [`MIN_RISK_SURGE`]) with the latched causes as reasons. A
@@ -118,12 +132,15 @@ pub enum FrameEvent {
     Malformed,
     /// A message decoded but a field is non-finite or out of range.
     Invalid,
-    /// A decoded, valid frame with its header's sequence number and source stamp.
+    /// A decoded, valid frame with its header's sequence number and source stamp and
+    /// its mission number.
     Frame {
         /// Sequence number.
         seq: u64,
         /// Source timestamp, ns.
         stamp_ns: u64,
+        /// Mission (voyage) number.
+        mission: u32,
     },
 }
 
@@ -155,6 +172,8 @@ pub struct FailsafeCounters {
     pub frames_invalid: u64,
     /// Frames ignored because their sequence went backwards or repeated.
     pub frames_out_of_order: u64,
+    /// Frames never received: `seq` gaps between fresh frames of one mission.
+    pub frames_missed: u64,
     /// Entries into the stale condition (after at least one fresh frame).
     pub stale_events: u64,
     /// Entries into the stuck condition.
@@ -173,6 +192,8 @@ pub struct Failsafe {
     last_fresh_ns: Option<u64>,
     /// `(seq, stamp)` of the last fresh (or re-basing) frame.
     last: Option<(u64, u64)>,
+    /// Mission of the last fresh frame.
+    mission: Option<u32>,
     /// Whether the stale condition held on the previous tick (for counting entries).
     stale: bool,
     /// Consecutive non-advancing deliveries.
@@ -195,6 +216,7 @@ impl Failsafe {
             config,
             last_fresh_ns: None,
             last: None,
+            mission: None,
             stale: false,
             stuck_run: 0,
             stuck: false,
@@ -209,6 +231,8 @@ impl Failsafe {
     pub fn on_frame(&mut self, now_ns: u64, event: FrameEvent) -> Verdict {
         let mut fault = Reasons::NONE;
         let mut fresh = false;
+        let mut new_mission = false;
+        let first_frame = self.last_fresh_ns.is_none();
         let c = &mut self.counters;
         match event {
             FrameEvent::Nothing => {}
@@ -225,8 +249,16 @@ impl Failsafe {
                 self.decode_run = 0;
                 fault = fault.with(Reasons::INVALID_FRAME);
             }
-            FrameEvent::Frame { seq, stamp_ns } => {
+            FrameEvent::Frame {
+                seq,
+                stamp_ns,
+                mission,
+            } => {
                 self.decode_run = 0;
+                if self.mission.is_some_and(|m| m != mission) {
+                    new_mission = true;
+                    self.last = None;
+                }
                 match self.last {
                     None => fresh = true,
                     Some((ls, lt)) if seq < ls || (seq > ls && stamp_ns < lt) => {
@@ -252,6 +284,10 @@ impl Failsafe {
                     Some(_) => fresh = true,
                 }
                 if fresh {
+                    if let Some((ls, _)) = self.last {
+                        c.frames_missed += seq.saturating_sub(ls).saturating_sub(1);
+                    }
+                    self.mission = Some(mission);
                     c.frames_ok += 1;
                     self.last = Some((seq, stamp_ns));
                     self.last_fresh_ns = Some(now_ns);
@@ -275,6 +311,12 @@ impl Failsafe {
         }
         self.stale = stale;
 
+        if fault.is_empty() && fresh && first_frame && self.latched == Reasons::STALE_SENSORS {
+            // Start-up: "no frame yet" was an absence, not a fault.
+            self.latched = Reasons::NONE;
+            self.good_run = 0;
+            return Verdict::Run { reset_policy: true };
+        }
         if !fault.is_empty() {
             self.latched = self.latched.with(fault);
             self.good_run = 0;
@@ -297,7 +339,7 @@ impl Failsafe {
         }
         if fresh {
             Verdict::Run {
-                reset_policy: false,
+                reset_policy: new_mission,
             }
         } else {
             Verdict::Hold
@@ -375,6 +417,7 @@ mod tests {
         FrameEvent::Frame {
             seq,
             stamp_ns: seq * T,
+            mission: 0,
         }
     }
 
@@ -410,13 +453,21 @@ mod tests {
 
     fn started() -> Failsafe {
         let mut fs = Failsafe::new(FailsafeConfig::default());
-        run(&mut fs, &[(0, Nothing, V::F(STALE))]);
-        warm_up(&mut fs, 1, 1, STALE);
+        run(
+            &mut fs,
+            &[
+                (0, Nothing, V::F(STALE)),
+                (1, fr(1), V::RR),
+                (2, fr(2), V::R),
+                (3, fr(3), V::R),
+                (4, fr(4), V::R),
+            ],
+        );
         fs
     }
 
     #[test]
-    fn no_frame_yet_is_failsafe_and_four_frames_release_with_a_reset() {
+    fn no_frame_yet_is_failsafe_and_the_first_frame_releases_with_a_reset() {
         let mut fs = Failsafe::new(FailsafeConfig::default());
         run(
             &mut fs,
@@ -424,15 +475,56 @@ mod tests {
                 (0, Nothing, V::F(STALE)),
                 (1, Nothing, V::F(STALE)),
                 (2, CrcError, V::F(STALE)),
+                (3, fr(10), V::RR),
+                (4, fr(11), V::R),
+                (5, fr(13), V::R),
             ],
         );
-        warm_up(&mut fs, 3, 10, STALE);
-        run(&mut fs, &[(7, fr(14), V::R), (8, fr(15), V::R)]);
         let c = fs.counters();
-        assert_eq!(c.frames_ok, 6);
-        assert_eq!(c.failsafe_ticks, 6);
+        assert_eq!(c.frames_ok, 3);
+        assert_eq!(c.failsafe_ticks, 3);
+        assert_eq!(c.frames_missed, 1, "seq 12 never arrived");
         assert_eq!(c.stale_events, 0, "start-up is not a stale event");
         assert!(!fs.is_latched());
+    }
+
+    #[test]
+    fn a_start_up_fault_needs_the_full_recovery() {
+        let mut fs = Failsafe::new(FailsafeConfig::default());
+        run(
+            &mut fs,
+            &[(0, Invalid, V::F(or(STALE, Reasons::INVALID_FRAME)))],
+        );
+        warm_up(&mut fs, 1, 1, or(STALE, Reasons::INVALID_FRAME));
+        assert!(!fs.is_latched());
+    }
+
+    #[test]
+    fn a_new_mission_rebases_and_resets_the_policy_without_a_fault() {
+        let mut fs = started();
+        let m = |seq, stamp_ns, mission| FrameEvent::Frame {
+            seq,
+            stamp_ns,
+            mission,
+        };
+        run(
+            &mut fs,
+            &[
+                // Seq and stamp restart with mission 1: fresh, policy reset.
+                (5, m(1, 0, 1), V::RR),
+                (6, m(2, T, 1), V::R),
+                // Mission 1 again with a backwards seq is a fault as before.
+                (7, m(1, 2 * T, 1), V::F(Reasons::SEQ_BACKWARDS)),
+            ],
+        );
+        let c = fs.counters();
+        assert_eq!(c.frames_out_of_order, 1);
+        assert_eq!(c.frames_missed, 0, "a restart is not a gap");
+        // A new mission does not release a latch.
+        run(
+            &mut fs,
+            &[(8, m(1, 0, 2), V::F(or(Reasons::SEQ_BACKWARDS, REC)))],
+        );
     }
 
     #[test]
@@ -524,6 +616,7 @@ mod tests {
                 FrameEvent::Frame {
                     seq: 7,
                     stamp_ns: 0,
+                    mission: 0,
                 },
                 V::F(back),
             )],
@@ -556,6 +649,7 @@ mod tests {
         let frozen = |seq| FrameEvent::Frame {
             seq,
             stamp_ns: 9 * T,
+            mission: 0,
         };
         run(
             &mut fs,
@@ -632,8 +726,8 @@ mod tests {
         assert_eq!(fs.on_policy_output(false), Some(p));
         let c = fs.counters();
         assert_eq!(c.policy_non_finite, 2);
-        // Start-up (4 ticks) + the first fault tick + 3 recovering + the second fault tick.
-        assert_eq!(c.failsafe_ticks, 4 + 1 + 3 + 1);
+        // Start-up (1 tick) + the first fault tick + 3 recovering + the second fault tick.
+        assert_eq!(c.failsafe_ticks, 1 + 1 + 3 + 1);
     }
 
     #[test]

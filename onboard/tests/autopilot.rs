@@ -38,31 +38,63 @@ fn feed_open(ap: &mut Autopilot, tick: u64, seq: u64, n: u64) -> Command {
 }
 
 #[test]
-fn starts_in_failsafe_and_goes_autonomous_after_four_frames() {
+fn starts_in_failsafe_and_goes_autonomous_on_the_first_frame() {
     let mut ap = straight_pilot();
     let c = ap.tick(0, FrameInput::Nothing);
     assert_eq!(c.mode, Mode::Failsafe);
     assert_eq!(c.reasons, Reasons::STALE_SENSORS);
     assert_eq!((c.yaw_rate, c.surge_speed), (0.0, 0.0));
     assert_eq!((c.seq, c.sensor_seq, c.vessel_id), (1, 0, 1));
-    for k in 1..=3 {
+    for k in 1..=4 {
         let c = ap.tick(k * T, FrameInput::Bytes(&bytes(&open_water(k, 2.0))));
-        assert_eq!(c.mode, Mode::Failsafe, "tick {k}");
-        assert_eq!(c.reasons, Reasons::STALE_SENSORS.with(Reasons::RECOVERING));
-        assert_eq!(c.sensor_seq, 0, "no frame has driven the policy yet");
+        assert_eq!(c.mode, Mode::Autonomous, "tick {k}");
+        assert_eq!(c.reasons, Reasons::NONE);
+        assert!(
+            (c.yaw_rate - 0.0).abs() < 1e-6 && (c.surge_speed - 2.0).abs() < 1e-5,
+            "{c:?}"
+        );
+        assert_eq!((c.seq, c.stamp_ns, c.sensor_seq), (k + 1, k * T, k));
+        assert!(c.validate().is_ok());
     }
-    let c = ap.tick(4 * T, FrameInput::Bytes(&bytes(&open_water(4, 2.0))));
-    assert_eq!(c.mode, Mode::Autonomous);
-    assert_eq!(c.reasons, Reasons::NONE);
-    assert!(
-        (c.yaw_rate - 0.0).abs() < 1e-6 && (c.surge_speed - 2.0).abs() < 1e-5,
-        "{c:?}"
-    );
-    assert_eq!((c.seq, c.stamp_ns, c.sensor_seq), (5, 4 * T, 4));
-    assert!(c.validate().is_ok());
     let s = ap.status();
-    assert_eq!((s.ticks, s.frames_ok, s.failsafe_ticks), (5, 4, 4));
+    assert_eq!((s.ticks, s.frames_ok, s.failsafe_ticks), (5, 4, 1));
     assert_eq!(s.mode, Mode::Autonomous);
+}
+
+#[test]
+fn a_new_mission_restarts_the_policy_without_a_failsafe() {
+    let p = small_policy(9);
+    let frames: Vec<SensorFrame> = (1..=12)
+        .map(|s| {
+            let mut f = open_water(s, 1.0 + 0.05 * s as f32);
+            f.own.r = 0.02 * (s % 5) as f32;
+            f
+        })
+        .collect();
+    let mut a = Autopilot::from_policy(&p, config()).unwrap();
+    for (k, f) in frames.iter().take(8).enumerate() {
+        a.tick_frame(k as u64 * T, f);
+    }
+    // The next voyage restarts seq and stamp at 1 under mission 1.
+    let mut next = frames[8];
+    next.seq = 1;
+    next.stamp_ns = 0;
+    next.mission = 1;
+    let c = a.tick_frame(8 * T, &next);
+    assert_eq!((c.mode, c.reasons), (Mode::Autonomous, Reasons::NONE));
+    let mut b = Autopilot::from_policy(&p, config()).unwrap();
+    let fresh = b.tick_frame(0, &next);
+    assert_eq!(
+        (c.yaw_rate.to_bits(), c.surge_speed.to_bits()),
+        (fresh.yaw_rate.to_bits(), fresh.surge_speed.to_bits()),
+        "the new voyage starts from a zero state"
+    );
+    assert_eq!(a.network().hidden_state(), b.network().hidden_state());
+    let s = a.status();
+    assert_eq!(
+        (s.frames_out_of_order, s.frames_missed, s.failsafe_ticks),
+        (0, 0, 0)
+    );
 }
 
 #[test]
@@ -143,12 +175,9 @@ fn recovery_restarts_the_policy_from_a_zero_state() {
         released = a.tick_frame((21 + k) as u64 * T, f);
     }
     assert_eq!(released.mode, Mode::Autonomous);
-    // A fresh autopilot released on the same frame gives the same command.
+    // A fresh autopilot started on the same frame gives the same command.
     let mut b = Autopilot::from_policy(&p, config()).unwrap();
-    let mut fresh = Command::default();
-    for (k, f) in frames[20..24].iter().enumerate() {
-        fresh = b.tick_frame(k as u64 * T, f);
-    }
+    let fresh = b.tick_frame(0, &frames[23]);
     assert_eq!(fresh.mode, Mode::Autonomous);
     assert_eq!(
         (released.yaw_rate.to_bits(), released.surge_speed.to_bits()),
@@ -241,6 +270,13 @@ fn record_a_equals_record_b_equals_replay_of_a() {
             }
             11..=14 => Some(bytes(&head_on(k, 2.0, 80.0 - k as f32 % 23.0, 2.0))),
             17 => Some(bytes(&quay_ahead(k, 2.0, 15.0))),
+            20 => {
+                let mut nan = open_water(k, 1.5);
+                nan.own.v = f32::NAN;
+                let mut b = vec![0u8; SensorFrame::WIRE_LEN];
+                nan.encode_unvalidated(&mut b).unwrap();
+                Some(b)
+            }
             _ => Some(bytes(&open_water(k, 1.5))),
         })
         .collect();

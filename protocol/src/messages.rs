@@ -97,6 +97,10 @@ pub struct SensorFrame {
     pub seq: u64,
     /// Source timestamp (simulation or sensor clock), ns.
     pub stamp_ns: u64,
+    /// Mission (voyage) number: the source changes it whenever the vessel is given a new
+    /// voyage (a new goal, a new simulator episode). The autopilot starts its policy from
+    /// a fresh memory at a change, and `seq` and `stamp_ns` may restart with it.
+    pub mission: u32,
     /// Own navigation state.
     pub own: OwnState,
     /// Goal position east of the origin, m.
@@ -117,6 +121,7 @@ impl Default for SensorFrame {
             vessel_id: 0,
             seq: 0,
             stamp_ns: 0,
+            mission: 0,
             own: OwnState::default(),
             goal_x: 0.0,
             goal_y: 0.0,
@@ -332,6 +337,8 @@ pub struct Status {
     pub frames_invalid: u64,
     /// Frames ignored because their sequence went backwards or repeated.
     pub frames_out_of_order: u64,
+    /// Frames never received: the gaps in `seq` between consecutive fresh frames.
+    pub frames_missed: u64,
     /// Times the sensors went stale (entries into that failsafe).
     pub stale_events: u64,
     /// Times the source froze (sequence stuck).

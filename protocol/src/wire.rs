@@ -31,7 +31,8 @@
 //! Bodies (`f32` unless marked):
 //!
 //! ```text
-//! SensorFrame (kind 1), 400 bytes with S = 36, K = 8, B = 8:
+//! SensorFrame (kind 1), 404 bytes with S = 36, K = 8, B = 8:
+//!   mission:u32                        4
 //!   own: x y psi u v r                 6 x 4
 //!   goal: x y                          2 x 4
 //!   radar[S]                           S x 4
@@ -39,11 +40,11 @@
 //!   boundary[B]                        B x 4
 //! Command (kind 2), 24 bytes:
 //!   sensor_seq:u64 yaw_rate surge_speed mode:u8 pad:[u8;3]=0 reasons:u32
-//! Status (kind 3), 112 bytes:
+//! Status (kind 3), 120 bytes:
 //!   mode:u8 pad:[u8;3]=0 last_tick_ns:u32 max_tick_ns:u32 pad:u32=0
 //!   ticks overruns frames_ok frames_crc frames_malformed frames_invalid
-//!   frames_out_of_order stale_events stuck_events policy_non_finite
-//!   shield_overrides failsafe_ticks                         12 x u64
+//!   frames_out_of_order frames_missed stale_events stuck_events
+//!   policy_non_finite shield_overrides failsafe_ticks       13 x u64
 //! ```
 //!
 //! The **schema hash** is FNV-1a over the body's field list and its array sizes, so a
@@ -470,9 +471,9 @@ pub trait WireMessage: Sized + Copy {
 
 impl WireMessage for SensorFrame {
     const KIND: Kind = Kind::SensorFrame;
-    const BODY_LEN: usize = 4 * (6 + 2 + RADAR_SECTORS + BOUNDARY_DIRS) + 24 * MAX_TRACKS;
+    const BODY_LEN: usize = 4 * (1 + 6 + 2 + RADAR_SECTORS + BOUNDARY_DIRS) + 24 * MAX_TRACKS;
     const SCHEMA_HASH: u32 = schema_hash(
-        "SensorFrame{own:x,y,psi,u,v,r:f32;goal:x,y:f32;radar:[f32;S];\
+        "SensorFrame{mission:u32;own:x,y,psi,u,v,r:f32;goal:x,y:f32;radar:[f32;S];\
          tracks:[{dx,dy,dvx,dvy,age:f32;flags:u32};K];boundary:[f32;B]}",
         &[RADAR_SECTORS, MAX_TRACKS, BOUNDARY_DIRS],
     );
@@ -486,6 +487,7 @@ impl WireMessage for SensorFrame {
         self.stamp_ns = stamp_ns;
     }
     fn write_body(&self, w: &mut Writer<'_>) {
+        w.u32(self.mission);
         let o = &self.own;
         for v in [o.x, o.y, o.psi, o.u, o.v, o.r, self.goal_x, self.goal_y] {
             w.f32(v);
@@ -504,6 +506,7 @@ impl WireMessage for SensorFrame {
         }
     }
     fn read_body(&mut self, r: &mut Reader<'_>) -> Result<(), WireError> {
+        self.mission = r.u32();
         self.own = OwnState {
             x: r.f32(),
             y: r.f32(),
@@ -587,11 +590,11 @@ impl WireMessage for Command {
 
 impl WireMessage for Status {
     const KIND: Kind = Kind::Status;
-    const BODY_LEN: usize = 16 + 12 * 8;
+    const BODY_LEN: usize = 16 + 13 * 8;
     const SCHEMA_HASH: u32 = schema_hash(
         "Status{mode:u8;pad:[u8;3];last_tick_ns,max_tick_ns,pad:u32;ticks,overruns,frames_ok,\
-         frames_crc,frames_malformed,frames_invalid,frames_out_of_order,stale_events,\
-         stuck_events,policy_non_finite,shield_overrides,failsafe_ticks:u64}",
+         frames_crc,frames_malformed,frames_invalid,frames_out_of_order,frames_missed,\
+         stale_events,stuck_events,policy_non_finite,shield_overrides,failsafe_ticks:u64}",
         &[],
     );
 
@@ -623,7 +626,7 @@ impl WireMessage for Status {
         if r.u32() != 0 {
             return Err(WireError::OutOfRange("pad"));
         }
-        let mut c = [0u64; 12];
+        let mut c = [0u64; 13];
         for v in &mut c {
             *v = r.u64();
         }
@@ -639,8 +642,8 @@ impl WireMessage for Status {
 }
 
 impl Status {
-    /// The twelve counters in wire order.
-    fn counters(&self) -> [u64; 12] {
+    /// The thirteen counters in wire order.
+    fn counters(&self) -> [u64; 13] {
         [
             self.ticks,
             self.overruns,
@@ -649,6 +652,7 @@ impl Status {
             self.frames_malformed,
             self.frames_invalid,
             self.frames_out_of_order,
+            self.frames_missed,
             self.stale_events,
             self.stuck_events,
             self.policy_non_finite,
@@ -656,7 +660,7 @@ impl Status {
             self.failsafe_ticks,
         ]
     }
-    fn set_counters(&mut self, c: [u64; 12]) {
+    fn set_counters(&mut self, c: [u64; 13]) {
         [
             self.ticks,
             self.overruns,
@@ -665,6 +669,7 @@ impl Status {
             self.frames_malformed,
             self.frames_invalid,
             self.frames_out_of_order,
+            self.frames_missed,
             self.stale_events,
             self.stuck_events,
             self.policy_non_finite,

@@ -70,6 +70,7 @@ fn sensor_frame() -> impl Strategy<Value = SensorFrame> {
                     vessel_id,
                     seq,
                     stamp_ns,
+                    mission: (seq >> 40) as u32 ^ vessel_id.rotate_left(7),
                     own,
                     goal_x,
                     goal_y,
@@ -124,7 +125,7 @@ fn status() -> impl Strategy<Value = Status> {
             any::<u32>(),
             any::<u32>(),
         ),
-        prop::array::uniform12(any::<u64>()),
+        prop::array::uniform13(any::<u64>()),
     )
         .prop_map(|((vessel_id, seq, stamp_ns, mode, last, max), c)| Status {
             vessel_id,
@@ -140,11 +141,12 @@ fn status() -> impl Strategy<Value = Status> {
             frames_malformed: c[4],
             frames_invalid: c[5],
             frames_out_of_order: c[6],
-            stale_events: c[7],
-            stuck_events: c[8],
-            policy_non_finite: c[9],
-            shield_overrides: c[10],
-            failsafe_ticks: c[11],
+            frames_missed: c[7],
+            stale_events: c[8],
+            stuck_events: c[9],
+            policy_non_finite: c[10],
+            shield_overrides: c[11],
+            failsafe_ticks: c[12],
         })
 }
 
@@ -395,7 +397,7 @@ fn field_rejections_name_the_field() {
     // A track flag other than 0/1.
     let good = encoded(&sample_frame());
     let mut b = good.clone();
-    let flags0 = HEADER_LEN + 4 * (8 + RADAR_SECTORS) + 20;
+    let flags0 = HEADER_LEN + 4 * (1 + 8 + RADAR_SECTORS) + 20;
     b[flags0] = 2;
     reseal(&mut b);
     assert_eq!(
@@ -440,9 +442,9 @@ fn encode_refuses_a_short_output_buffer() {
 
 #[test]
 fn sizes_and_header_are_as_documented() {
-    assert_eq!(SensorFrame::WIRE_LEN, 32 + 400 + 4);
+    assert_eq!(SensorFrame::WIRE_LEN, 32 + 404 + 4);
     assert_eq!(Command::WIRE_LEN, 32 + 24 + 4);
-    assert_eq!(Status::WIRE_LEN, 32 + 112 + 4);
+    assert_eq!(Status::WIRE_LEN, 32 + 120 + 4);
     let b = encoded(&sample_frame());
     assert_eq!(&b[..4], b"PPLT");
     let h = wire::peek_header(&b).unwrap();

@@ -65,6 +65,7 @@ impl World {
         frame.vessel_id = i as u32;
         frame.seq = u.seq;
         frame.stamp_ns = (self.time * 1e9) as u64;
+        frame.mission = self.episode_index as u32;
         frame.own = OwnState {
             x: s.x as f32,
             y: s.y as f32,

@@ -180,19 +180,44 @@ impl Autopilot {
     pub fn tick(&mut self, now_ns: u64, input: FrameInput<'_>) -> Command {
         let event = match input {
             FrameInput::Nothing => FrameEvent::Nothing,
-            FrameInput::Bytes(bytes) => match self.rx.decode_from(bytes) {
-                Ok(()) if self.rx.vessel_id != self.config.vessel_id => FrameEvent::Malformed,
-                Ok(()) => FrameEvent::Frame {
-                    seq: self.rx.seq,
-                    stamp_ns: self.rx.stamp_ns,
-                    mission: self.rx.mission,
-                },
-                Err(WireError::CrcMismatch { .. }) => FrameEvent::CrcError,
-                Err(WireError::NonFinite(_) | WireError::OutOfRange(_)) => FrameEvent::Invalid,
-                Err(_) => FrameEvent::Malformed,
-            },
+            FrameInput::Bytes(bytes) => self.decode_event(bytes),
         };
         self.process(now_ns, event)
+    }
+
+    /// One tick of the frame-driven schedule, run on the arrival of `bytes`: the
+    /// sensor's clock is the autopilot's. A decodable frame's source stamp is the tick's
+    /// time; anything else is taken to have arrived one tick period after the previous
+    /// tick. A recorded sequence of arrivals therefore replays to the same commands
+    /// whatever the wall-clock timing of the run was.
+    pub fn tick_on_arrival(&mut self, bytes: &[u8]) -> Command {
+        let event = self.decode_event(bytes);
+        let now_ns = match event {
+            FrameEvent::Frame { stamp_ns, .. } => stamp_ns,
+            _ => self.last_now_ns.saturating_add(self.config.tick_period_ns),
+        };
+        self.process(now_ns, event)
+    }
+
+    /// The watchdog tick of the frame-driven schedule: nothing has arrived for
+    /// `elapsed_ns` (wall clock) since the previous tick, whose time it advances by that.
+    pub fn tick_watchdog(&mut self, elapsed_ns: u64) -> Command {
+        let now_ns = self.last_now_ns.saturating_add(elapsed_ns);
+        self.process(now_ns, FrameEvent::Nothing)
+    }
+
+    fn decode_event(&mut self, bytes: &[u8]) -> FrameEvent {
+        match self.rx.decode_from(bytes) {
+            Ok(()) if self.rx.vessel_id != self.config.vessel_id => FrameEvent::Malformed,
+            Ok(()) => FrameEvent::Frame {
+                seq: self.rx.seq,
+                stamp_ns: self.rx.stamp_ns,
+                mission: self.rx.mission,
+            },
+            Err(WireError::CrcMismatch { .. }) => FrameEvent::CrcError,
+            Err(WireError::NonFinite(_) | WireError::OutOfRange(_)) => FrameEvent::Invalid,
+            Err(_) => FrameEvent::Malformed,
+        }
     }
 
     /// One tick at `now_ns` with a frame handed over in process (simulator, replay); it

@@ -10,7 +10,8 @@
 //! |---|---|---|---|
 //! | no frame yet | no fresh frame since start | `STALE_SENSORS` | — |
 //! | stale | `now - arrival of the last fresh frame > stale_timeout_ns` | `STALE_SENSORS` | `stale_events` (entries) |
-//! | backwards | `seq` below the last fresh frame's, or `seq` above it with an earlier source stamp | `SEQ_BACKWARDS` | `frames_out_of_order` |
+//! | late | `seq` at most `reorder_window` below the last fresh frame's, stamp not later: a frame overtaken in flight, ignored (held over), not a fault | — | `frames_out_of_order` |
+//! | backwards | `seq` further below the last fresh frame's, or `seq` above it with an earlier source stamp | `SEQ_BACKWARDS` | `frames_out_of_order` |
 //! | stuck | `stuck_frames` consecutive deliveries that do not advance: the same `seq`, or a new `seq` with the same source stamp | `SEQ_STUCK` | `stuck_events` (entries); repeats of a `seq` also count in `frames_out_of_order` |
 //! | invalid | a frame that decoded but has a non-finite or out-of-range field | `INVALID_FRAME` | `frames_invalid` |
 //! | decode burst | `decode_burst` decoding failures (CRC or other) with no decodable frame between them | `CRC_FAILURE` | `frames_crc`, `frames_malformed` (every failure) |
@@ -83,6 +84,11 @@ pub struct FailsafeConfig {
     /// Consecutive fresh frames that release the latch. Default 4 (2 s at 0.5 s): the
     /// stream has been steady for longer than the stale timeout.
     pub recovery_frames: u32,
+    /// How far below the last fresh frame's `seq` a frame may be and still count as
+    /// overtaken in flight (ignored) rather than a source restart (a fault). Default 8:
+    /// the reordering a network can produce in a few ticks; a real restart begins a new
+    /// mission or falls further back.
+    pub reorder_window: u64,
 }
 
 impl Default for FailsafeConfig {
@@ -99,6 +105,7 @@ impl FailsafeConfig {
             stuck_frames: 3,
             decode_burst: 3,
             recovery_frames: 4,
+            reorder_window: 8,
         }
     }
 
@@ -261,6 +268,12 @@ impl Failsafe {
                 }
                 match self.last {
                     None => fresh = true,
+                    Some((ls, lt))
+                        if seq < ls && ls - seq <= self.config.reorder_window && stamp_ns <= lt =>
+                    {
+                        // Overtaken in flight: older than what the policy already saw.
+                        c.frames_out_of_order += 1;
+                    }
                     Some((ls, lt)) if seq < ls || (seq > ls && stamp_ns < lt) => {
                         c.frames_out_of_order += 1;
                         fault = fault.with(Reasons::SEQ_BACKWARDS);
@@ -600,19 +613,24 @@ mod tests {
             &mut fs,
             &[
                 (5, fr(5), V::R),
-                (6, fr(2), V::F(back)),
+                // Overtaken in flight (within the reorder window): ignored, held over.
+                (6, fr(3), V::H),
+                (7, fr(30), V::R),
+                (8, fr(2), V::F(back)),
                 // The restarted stream continues from 2 and recovers.
-                (7, fr(3), V::F(or(back, REC))),
-                (8, fr(4), V::F(or(back, REC))),
-                (9, fr(5), V::F(or(back, REC))),
-                (10, fr(6), V::RR),
+                (9, fr(3), V::F(or(back, REC))),
+                (10, fr(4), V::F(or(back, REC))),
+                (11, fr(5), V::F(or(back, REC))),
+                (12, fr(6), V::RR),
             ],
         );
+        assert_eq!(fs.counters().frames_out_of_order, 2);
+        assert_eq!(fs.counters().frames_missed, 24, "6..=29 never arrived");
         // A later seq with an earlier source stamp is backwards too.
         run(
             &mut fs,
             &[(
-                11,
+                13,
                 FrameEvent::Frame {
                     seq: 7,
                     stamp_ns: 0,
@@ -621,7 +639,7 @@ mod tests {
                 V::F(back),
             )],
         );
-        assert_eq!(fs.counters().frames_out_of_order, 2);
+        assert_eq!(fs.counters().frames_out_of_order, 3);
     }
 
     #[test]

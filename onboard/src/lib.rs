@@ -15,6 +15,9 @@
 //! * [`shield`]: the ship-domain / obstacle shield over a short prediction horizon.
 //! * [`domain`], [`colreg`]: ship domain and COLREG encounter geometry (also used by the
 //!   simulator).
+//! * `node` (feature `node`): zenoh session settings shared by every portpilot process.
+//!   The binary `portpilot-onboard` (`src/bin/portpilot-onboard/`) wraps the core in its
+//!   zenoh I/O thread and fixed-tick loop.
 
 #![cfg_attr(
     not(test),
@@ -31,6 +34,8 @@ pub mod colreg;
 pub mod domain;
 pub mod failsafe;
 pub mod lstm;
+#[cfg(feature = "node")]
+pub mod node;
 pub mod policy;
 pub mod shield;
 

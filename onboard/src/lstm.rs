@@ -30,11 +30,13 @@
 //! registers, so the `4H` pre-activations never round-trip through memory. Padded
 //! hidden units have all-zero weights and bias: `c` and `h` stay exactly 0 there.
 //!
-//! Activations are built on the standard library's `f32::exp` ([`sigmoid`], [`tanh`]),
-//! independent of the trainer's polynomial approximations: the two implementations
-//! agree to the parity budget without sharing an activation.
+//! Activations are the workspace's one definition, `portpilot_protocol::mathf` (the
+//! trainer uses the same functions): branch-free polynomial arithmetic, so the `tanh` of
+//! a panel and the cell update of its `U` units compile to 8-wide vector code rather
+//! than `5 U` libm calls, and a lane computes bit for bit what scalar code would.
 
 use crate::policy::LoadError;
+use portpilot_protocol::mathf::{sigmoid, tanh};
 use portpilot_protocol::policy::{Architecture, Policy};
 use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM};
 
@@ -59,23 +61,6 @@ fn fma(a: f32, b: f32, c: f32) -> f32 {
     }
 }
 
-/// `tanh(x) = sign(x) (1 - 2 / (e^{2|x|} + 1))` through the standard library's
-/// `f32::exp`. Absolute error <= 3e-7 against f64 (see `activation_accuracy` in the
-/// tests); ~6 ns against ~20 ns for `f32::tanh`, which would otherwise be half of a
-/// hidden-128 step (640 `tanh` per step). Saturates to `±1` (`e^{2|x|}` overflows to
-/// infinity, `2 / inf = 0`); NaN propagates.
-#[inline(always)]
-pub fn tanh(x: f32) -> f32 {
-    (1.0 - 2.0 / ((2.0 * x.abs()).exp() + 1.0)).copysign(x)
-}
-
-/// `1 / (1 + e^{-x})` through `f32::exp`; `0` for very negative `x` (`e^{-x}` overflows
-/// to infinity), `1` for very positive; NaN propagates.
-#[inline(always)]
-pub fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
-}
-
 /// `b + W x` for one panel: `w` is `[cols]` lanes (input-major), `x` is `[cols]`.
 #[inline(always)]
 fn panel_dot(w: &[Lane], b: &Lane, x: &[f32]) -> Lane {
@@ -86,6 +71,28 @@ fn panel_dot(w: &[Lane], b: &Lane, x: &[f32]) -> Lane {
         }
     }
     acc
+}
+
+/// The LSTM cell update of one panel's `U` units from their gate pre-activations `z`
+/// (`[i | f | g | o]`, `U` each): `c' = s(f) c + s(i) tanh(g)`, `h' = s(o) tanh(c')`.
+/// Fixed-size arrays throughout, so the loop is `U / 8` vector iterations.
+#[inline(always)]
+fn cell_update(z: &Lane, c: &mut [f32; UNITS_PER_PANEL], h: &mut [f32; UNITS_PER_PANEL]) {
+    let (gates, _) = z.as_chunks::<UNITS_PER_PANEL>();
+    if let [zi, zf, zg, zo] = gates {
+        for (((((c, h), &zi), &zf), &zg), &zo) in c
+            .iter_mut()
+            .zip(h.iter_mut())
+            .zip(zi)
+            .zip(zf)
+            .zip(zg)
+            .zip(zo)
+        {
+            let cn = sigmoid(zf) * *c + sigmoid(zi) * tanh(zg);
+            *c = cn;
+            *h = sigmoid(zo) * tanh(cn);
+        }
+    }
 }
 
 /// `a . b` over the common length, eight partial sums.
@@ -154,7 +161,7 @@ impl PanelLinear {
         let (out_lanes, _) = out.as_chunks_mut::<PANEL>();
         for ((pw, pb), o) in self.w.chunks_exact(self.cols).zip(&*self.b).zip(out_lanes) {
             let acc = panel_dot(pw, pb, x);
-            for (o, a) in o.iter_mut().zip(acc) {
+            for (o, &a) in o.iter_mut().zip(&acc) {
                 *o = tanh(a);
             }
         }
@@ -241,7 +248,7 @@ fn tensor<'a>(p: &'a Policy, name: &'static str) -> Result<&'a [f32], LoadError>
 impl Network {
     /// Builds the network of a policy: checks it (tensor names, sizes, finiteness, the
     /// observation and action dimensions of this build) and packs its weights into the
-    /// panel layout. Every buffer `step` uses is allocated here.
+    /// panel layout. Every buffer `step` uses is allocated and touched here.
     pub fn new(policy: &Policy) -> Result<Self, LoadError> {
         policy.validate().map_err(LoadError::Policy)?;
         let arch: &Architecture = &policy.arch;
@@ -376,7 +383,7 @@ impl Network {
             .copied()
             .unwrap_or(0.0);
 
-        Ok(Self {
+        let mut net = Self {
             dims,
             action: policy.action,
             tick_period_ns: policy.tick_period_ns,
@@ -394,7 +401,14 @@ impl Network {
             h_next: vec![0.0; hp].into_boxed_slice(),
             y1: vec![0.0; f1p].into_boxed_slice(),
             y2: vec![0.0; f2p].into_boxed_slice(),
-        })
+        };
+        // One throwaway step touches every page `step` reads or writes (zeroed
+        // allocations may still be unmapped) and brings the code and weights into
+        // cache, so the first real tick takes no page faults; the reset then restores
+        // the zero state, which every buffer's next use starts from.
+        net.step(&[0.0; OBS_DIM]);
+        net.reset();
+        Ok(net)
     }
 
     /// Zeroes the recurrent state `(h, c)`: the state at an episode start.
@@ -417,32 +431,19 @@ impl Network {
         }
 
         // LSTM: one gate-interleaved panel per UNITS_PER_PANEL hidden units.
-        let u = UNITS_PER_PANEL;
         let xh: &[f32] = &self.xh;
+        let (c_units, _) = self.c.as_chunks_mut::<UNITS_PER_PANEL>();
+        let (h_units, _) = self.h_next.as_chunks_mut::<UNITS_PER_PANEL>();
         let panels = self
             .lstm
             .w
             .chunks_exact(self.lstm.cols)
             .zip(&*self.lstm.b)
-            .zip(self.c.chunks_exact_mut(u))
-            .zip(self.h_next.chunks_exact_mut(u));
+            .zip(c_units)
+            .zip(h_units);
         for (((pw, pb), c), h_next) in panels {
             let z = panel_dot(pw, pb, xh);
-            let (gates, _) = z.as_chunks::<UNITS_PER_PANEL>();
-            if let [zi, zf, zg, zo] = gates {
-                for (((((c, h), &zi), &zf), &zg), &zo) in c
-                    .iter_mut()
-                    .zip(h_next.iter_mut())
-                    .zip(zi)
-                    .zip(zf)
-                    .zip(zg)
-                    .zip(zo)
-                {
-                    let cn = sigmoid(zf) * *c + sigmoid(zi) * tanh(zg);
-                    *c = cn;
-                    *h = sigmoid(zo) * tanh(cn);
-                }
-            }
+            cell_update(&z, c, h_next);
         }
         if let Some(h) = self.xh.get_mut(xi..) {
             h.iter_mut().zip(&*self.h_next).for_each(|(d, &s)| *d = s);
@@ -495,25 +496,33 @@ impl Network {
 mod tests {
     use super::*;
 
+    /// The vectorised cell update computes, lane by lane, the bits of the scalar
+    /// formula evaluated one unit at a time (the replay contract does not depend on the
+    /// vector width).
     #[test]
-    fn activation_accuracy() {
-        let (mut wt, mut ws) = (0.0f64, 0.0f64);
-        let grid = (-200_000..=200_000)
-            .map(|k| k as f32 * 1e-4)
-            .chain((-1000..=1000).map(|k| k as f32 * 0.1))
-            .chain((-50..=50).map(|k| k as f32 * 1e-7));
-        for x in grid {
-            let t = f64::from(x).tanh();
-            wt = wt.max((f64::from(tanh(x)) - t).abs());
-            let s = 1.0 / (1.0 + (-f64::from(x)).exp());
-            ws = ws.max((f64::from(sigmoid(x)) - s).abs());
+    fn cell_update_is_the_scalar_formula_bit_for_bit() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32 * 24.0 - 12.0
+        };
+        for _ in 0..2000 {
+            let z: Lane = core::array::from_fn(|_| next());
+            let c0: [f32; UNITS_PER_PANEL] = core::array::from_fn(|_| next() * 0.2);
+            let (mut c, mut h) = (c0, [0.0f32; UNITS_PER_PANEL]);
+            cell_update(&z, &mut c, &mut h);
+            for j in 0..UNITS_PER_PANEL {
+                let g = |q: usize| std::hint::black_box(z[q * UNITS_PER_PANEL + j]);
+                let cn = sigmoid(g(1)) * std::hint::black_box(c0[j]) + sigmoid(g(0)) * tanh(g(2));
+                let hn = sigmoid(g(3)) * tanh(std::hint::black_box(cn));
+                assert_eq!(
+                    (c[j].to_bits(), h[j].to_bits()),
+                    (cn.to_bits(), hn.to_bits())
+                );
+            }
         }
-        assert!(wt < 3e-7, "tanh abs error {wt:e}");
-        assert!(ws < 3e-7, "sigmoid abs error {ws:e}");
-        assert_eq!((tanh(100.0), tanh(-100.0)), (1.0, -1.0));
-        assert_eq!((sigmoid(1000.0), sigmoid(-1000.0)), (1.0, 0.0));
-        assert!(tanh(f32::NAN).is_nan() && sigmoid(f32::NAN).is_nan());
-        assert_eq!(tanh(0.0), 0.0);
     }
 
     #[test]

@@ -35,9 +35,14 @@
 //!   `track_mask_m`) are removed first: moving vessels are judged by their domains, not
 //!   as fixed rocks; the boundary rays still bound those sectors.
 //!
-//! The clearance is radial: the polar map knows how far each bearing is free, not how
-//! close a path passes beside a wall, so a path parallel to a quay is judged by the
-//! sectors it moves into.
+//!   The radial clearance knows how far each bearing is free, not how close a path
+//!   passes beside a wall (a path along a quay stays in the quay-free sector ahead), so
+//!   the returns are also joined into an **outline**: a straight segment between the
+//!   obstacle points of every two adjacent sectors that both have one (a lone return is
+//!   a point), at each sector's centre bearing. A predicted position's clearance is also
+//!   its distance to the nearest outline segment over `land_margin_m`. This is what
+//!   keeps a vessel sliding along a quay, or turning beside a buoy it is about to
+//!   touch, off them: their returns are beside the path, not on it.
 //!
 //! # Choice
 //!
@@ -303,10 +308,55 @@ pub struct Shield {
     /// Free range per radar sector (after masking and boundary rays), m; infinite when
     /// nothing is known there.
     obstacle: [f32; RADAR_SECTORS],
+    /// The obstacle outline (see the module docs): `[n_segments]` valid entries.
+    segments: [Segment; RADAR_SECTORS],
+    n_segments: usize,
+    /// Unit vectors of the sector centre bearings in the body frame.
+    sector_dirs: [(f32, f32); RADAR_SECTORS],
     /// Points nearer than this cannot violate the land margin, m.
     land_cull: f32,
     /// Own state of the prepared frame: surge, sway, yaw rate.
     own: (f32, f32, f32),
+}
+
+/// One straight piece of the obstacle outline, body frame at the frame's time.
+#[derive(Debug, Clone, Copy, Default)]
+struct Segment {
+    /// Start point, m.
+    ax: f32,
+    ay: f32,
+    /// End minus start, m.
+    dx: f32,
+    dy: f32,
+    /// `1 / |d|^2`, 0 for a point.
+    inv_len2: f32,
+    /// Distance of the segment from the own ship's present position, m.
+    near: f32,
+}
+
+impl Segment {
+    fn new(a: (f32, f32), b: (f32, f32)) -> Self {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let len2 = dx * dx + dy * dy;
+        let mut s = Self {
+            ax: a.0,
+            ay: a.1,
+            dx,
+            dy,
+            inv_len2: if len2 > 1e-12 { 1.0 / len2 } else { 0.0 },
+            near: 0.0,
+        };
+        s.near = s.distance(0.0, 0.0);
+        s
+    }
+
+    /// Distance of the body point `(x, y)` from the segment, m.
+    #[inline]
+    fn distance(&self, x: f32, y: f32) -> f32 {
+        let (px, py) = (x - self.ax, y - self.ay);
+        let t = ((px * self.dx + py * self.dy) * self.inv_len2).clamp(0.0, 1.0);
+        (px - t * self.dx).hypot(py - t * self.dy)
+    }
 }
 
 /// `(sin a, cos a)`: Taylor polynomials for `|a| <= 0.5` (errors < 3e-9), the standard
@@ -378,6 +428,13 @@ impl Shield {
             targets: [Target::default(); MAX_TRACKS],
             n_targets: 0,
             obstacle: [f32::INFINITY; RADAR_SECTORS],
+            segments: [Segment::default(); RADAR_SECTORS],
+            n_segments: 0,
+            sector_dirs: core::array::from_fn(|s| {
+                // Sector s is centred s sector widths clockwise from the bow.
+                let (sn, c) = (s as f32 * RADAR_SECTOR_WIDTH).sin_cos();
+                (c, -sn)
+            }),
             land_cull: 0.0,
             own: (0.0, 0.0, 0.0),
         })
@@ -446,7 +503,6 @@ impl Shield {
 
         // Boundary ray j points j * 45 deg clockwise; it bounds the sectors nearest it.
         let rays_per_turn = BOUNDARY_DIRS as f32;
-        let mut nearest = f32::INFINITY;
         for (s, (obs, &r)) in self.obstacle.iter_mut().zip(&radar).enumerate() {
             let bearing = s as f32 * RADAR_SECTOR_WIDTH;
             let ray = ((bearing / core::f32::consts::TAU * rays_per_turn).round() as usize)
@@ -458,8 +514,43 @@ impl Shield {
                 .filter(|&b| b < BOUNDARY_MAX_RANGE_M)
                 .unwrap_or(f32::INFINITY);
             *obs = r.min(b);
-            nearest = nearest.min(*obs);
         }
+
+        // The outline: a segment from each return to the next sector's (clockwise), a
+        // point for a return with neither neighbour.
+        self.n_segments = 0;
+        let mut nearest = f32::INFINITY;
+        let point = |s: usize, r: f32| {
+            let (c, sn) = self.sector_dirs.get(s).copied().unwrap_or((1.0, 0.0));
+            (r * c, r * sn)
+        };
+        let mut segments = [Segment::default(); RADAR_SECTORS];
+        for s in 0..RADAR_SECTORS {
+            let at = |k: usize| {
+                self.obstacle
+                    .get(k % RADAR_SECTORS)
+                    .copied()
+                    .unwrap_or(f32::INFINITY)
+            };
+            let (r, next, prev) = (at(s), at(s + 1), at(s + RADAR_SECTORS - 1));
+            if !r.is_finite() {
+                continue;
+            }
+            let a = point(s, r);
+            let seg = if next.is_finite() {
+                Segment::new(a, point((s + 1) % RADAR_SECTORS, next))
+            } else if prev.is_finite() {
+                continue; // the end of the previous sector's segment
+            } else {
+                Segment::new(a, a)
+            };
+            nearest = nearest.min(seg.near);
+            if let Some(slot) = segments.get_mut(self.n_segments) {
+                *slot = seg;
+                self.n_segments += 1;
+            }
+        }
+        self.segments = segments;
         self.land_cull = (nearest - cfg.land_margin_m).max(0.0);
     }
 
@@ -510,6 +601,7 @@ impl Shield {
         let inv_margin = 1.0 / cfg.land_margin_m;
         let land_cull2 = self.land_cull * self.land_cull;
         let targets = self.targets.get(..self.n_targets).unwrap_or(&[]);
+        let segments = self.segments.get(..self.n_segments).unwrap_or(&[]);
         for k in 1..=self.steps {
             let t = k as f32 * dt;
             // Exact integrals of the first-order responses over the step.
@@ -557,13 +649,19 @@ impl Shield {
 
             let rho2 = x * x + y * y;
             if rho2 > land_cull2 {
+                let rho = rho2.sqrt();
                 let free = self
                     .obstacle
                     .get(sector_of_body_point(x, y))
                     .copied()
                     .unwrap_or(f32::INFINITY);
                 if free.is_finite() {
-                    land = land.min((free - rho2.sqrt()) * inv_margin);
+                    land = land.min((free - rho) * inv_margin);
+                }
+                // A segment whose nearest point is a margin beyond this range is clear.
+                let reach = rho + cfg.land_margin_m;
+                for sg in segments.iter().filter(|sg| sg.near < reach) {
+                    land = land.min(sg.distance(x, y) * inv_margin);
                 }
             }
             if land <= floor || v2 <= floor * floor.abs() {

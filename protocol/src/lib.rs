@@ -42,6 +42,7 @@ pub mod crc32c;
 pub mod frame;
 pub mod geo;
 pub mod keys;
+pub mod mathf;
 pub mod messages;
 pub mod observation;
 pub mod policy;

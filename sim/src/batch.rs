@@ -53,7 +53,12 @@ struct Chunk {
     first: Vec<bool>,
     finished: Vec<UsvEpisode>,
     frame: SensorFrame,
+    /// The frame each agent's latest observation was built from, `[agents]`.
+    frames: Vec<SensorFrame>,
     demands: Vec<Demand>,
+    /// Whether `actions` hold physical demands (yaw rate rad/s, surge m/s) this step
+    /// rather than normalised actions.
+    physical: bool,
 }
 
 impl Chunk {
@@ -72,8 +77,14 @@ impl Chunk {
                 let mut o = [0.0f32; OBS_DIM];
                 observe(&self.frame, &mut o);
                 dst.copy_from_slice(&o);
+                if let Some(f) = self.frames.get_mut(a) {
+                    *f = self.frame;
+                }
             } else {
                 dst.fill(0.0);
+                if let Some(f) = self.frames.get_mut(a) {
+                    *f = SensorFrame::default();
+                }
             }
         }
     }
@@ -107,7 +118,11 @@ impl Chunk {
                     Some(&[a0, a1]) => [a0, a1],
                     _ => [0.0, -1.0],
                 };
-                let (yaw_rate, surge) = self.spec.to_demands(act);
+                let (yaw_rate, surge) = if self.physical {
+                    (act[0], act[1])
+                } else {
+                    self.spec.to_demands(act)
+                };
                 if let Some(d) = self.demands.get_mut(i) {
                     *d = Demand {
                         yaw_rate: f64::from(yaw_rate),
@@ -244,6 +259,10 @@ pub struct Batch {
     pub done: Vec<bool>,
     /// Whether `obs` starts a new episode, `[agents]`.
     pub first: Vec<bool>,
+    /// The sensor frame each observation was built from, `[agents]` (a slot whose USV is
+    /// not under way holds `SensorFrame::default()`, as its observation holds zeros): the
+    /// input of controllers that read sensing directly instead of the policy vector.
+    pub frames: Vec<SensorFrame>,
     /// USV-episodes completed since the last [`Batch::drain_finished`].
     finished: Vec<UsvEpisode>,
 }
@@ -316,6 +335,8 @@ impl Batch {
                 first: vec![true; agents],
                 finished: Vec::with_capacity(agents * 4),
                 frame: SensorFrame::default(),
+                frames: vec![SensorFrame::default(); agents],
+                physical: false,
                 demands: vec![
                     Demand {
                         yaw_rate: 0.0,
@@ -362,6 +383,7 @@ impl Batch {
             valid: vec![false; agents],
             done: vec![false; agents],
             first: vec![true; agents],
+            frames: vec![SensorFrame::default(); agents],
             finished: Vec::with_capacity(agents * 8),
         };
         for m in &b.shared.chunks {
@@ -394,8 +416,11 @@ impl Batch {
             if let Some(d) = self.done.get_mut(range.clone()) {
                 d.copy_from_slice(&c.done);
             }
-            if let Some(d) = self.first.get_mut(range) {
+            if let Some(d) = self.first.get_mut(range.clone()) {
                 d.copy_from_slice(&c.first);
+            }
+            if let Some(d) = self.frames.get_mut(range) {
+                d.copy_from_slice(&c.frames);
             }
             self.finished.append(&mut c.finished);
             a0 += n;
@@ -404,9 +429,21 @@ impl Batch {
 
     /// Steps every world with normalised actions `[agents, ACTION_DIM]`.
     pub fn step(&mut self, actions: &[f32]) {
+        self.step_with(actions, false);
+    }
+
+    /// Steps every world with physical demands `[agents, 2]` (yaw rate rad/s, surge
+    /// m/s), applied as given: the input of controllers that command the vessel in its
+    /// own units, as an onboard autopilot's `Command` does.
+    pub fn step_demands(&mut self, demands: &[f32]) {
+        self.step_with(demands, true);
+    }
+
+    fn step_with(&mut self, actions: &[f32], physical: bool) {
         let mut a0 = 0;
         for m in &self.shared.chunks {
             let mut c = lock(m);
+            c.physical = physical;
             let n = c.rewards.len();
             if let Some(src) = actions.get(a0 * ACTION_DIM..(a0 + n) * ACTION_DIM) {
                 c.actions.copy_from_slice(src);

@@ -10,6 +10,7 @@ pub mod batch;
 pub mod disturbance;
 pub mod map;
 pub mod metrics;
+pub mod plan;
 pub mod render;
 pub mod reward;
 pub mod scenario;

@@ -4,7 +4,9 @@
 //! arena; [`adam`] the optimiser and gradient clipping over that arena.
 
 pub mod adam;
+pub mod baselines;
 pub mod checkpoint;
+pub mod classical;
 pub mod config;
 pub mod curriculum;
 pub mod eval;

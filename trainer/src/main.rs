@@ -4,13 +4,15 @@
 //! ```text
 //! portpilot-trainer train [--config F] [--out DIR] [--seed N] [--total-steps N] [--resume]
 //! portpilot-trainer eval --policy F (--stage S | --scenario FILE) --episodes N --seed S --json
+//! portpilot-trainer eval --controller vo (--stage S | --scenario FILE) --episodes N --seed S --json
 //! ```
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use portpilot_protocol::policy::{Expect, Policy};
+use portpilot_trainer::classical::{Controller, GoalSeeker, VoParams, VoPilot};
 use portpilot_trainer::config::TrainConfig;
-use portpilot_trainer::eval::{Source, evaluate};
+use portpilot_trainer::eval::{OnboardPilot, Source, evaluate, evaluate_pilot};
 use portpilot_trainer::train::{Run, RunOptions};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -48,11 +50,20 @@ enum Cmd {
         #[arg(long)]
         max_updates: Option<u64>,
     },
-    /// Evaluates a policy deterministically (mean action) and prints the metrics.
+    /// Evaluates a policy deterministically (mean action), or a classical controller, and
+    /// prints the metrics.
     Eval {
         /// Policy file.
+        #[arg(
+            long,
+            required_unless_present = "controller",
+            conflicts_with = "controller"
+        )]
+        policy: Option<PathBuf>,
+        /// Classical controller instead of a policy: `vo` (velocity obstacles with COLREG
+        /// preference) or `straight` (straight to the goal, no avoidance).
         #[arg(long)]
-        policy: PathBuf,
+        controller: Option<String>,
         /// Stage (1, 2, 3 = 1b, 2b, 3; or 1a, 1b, 2a, 2b, 3, 3-6v6, 3-12v12).
         #[arg(long, conflicts_with = "scenario")]
         stage: Option<String>,
@@ -68,6 +79,13 @@ enum Cmd {
         /// Threads.
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Run the policy through the onboard autopilot in process (wire decoding,
+        /// failsafe, LSTM, safety shield), exactly as a SIL autopilot runs it.
+        #[arg(long, requires = "policy")]
+        onboard: bool,
+        /// With `--onboard`: the autopilot's safety shield off.
+        #[arg(long, requires = "onboard")]
+        no_shield: bool,
         /// Print one JSON object (otherwise a short table).
         #[arg(long)]
         json: bool,
@@ -132,17 +150,16 @@ fn main() -> Result<()> {
         }
         Cmd::Eval {
             policy,
+            controller,
             stage,
             scenario,
             episodes,
             seed,
             threads,
+            onboard,
+            no_shield,
             json,
         } => {
-            let bytes =
-                std::fs::read(&policy).with_context(|| format!("reading {}", policy.display()))?;
-            let p = Policy::from_bytes(&bytes, &Expect::default())
-                .with_context(|| format!("loading {}", policy.display()))?;
             let src = match (stage, scenario) {
                 (Some(s), None) => {
                     Source::Stage(portpilot_sim::stage::by_name(&s).with_context(|| {
@@ -157,14 +174,60 @@ fn main() -> Result<()> {
                 }
                 _ => bail!("give exactly one of --stage or --scenario"),
             };
-            let (summary, _) = evaluate(
-                &p,
-                &src,
-                episodes,
-                seed,
-                threads,
-                &portpilot_sim::world::WorldConfig::default(),
-            )?;
+            let cfg = portpilot_sim::world::WorldConfig::default();
+            let (summary, _) = match (policy, controller) {
+                (Some(policy), None) if onboard => {
+                    let bytes = std::fs::read(&policy)
+                        .with_context(|| format!("reading {}", policy.display()))?;
+                    let usvs = match &src {
+                        Source::Stage(s) => s.usvs,
+                        Source::Scenario(s) => s.usvs.len(),
+                    };
+                    evaluate_pilot(
+                        |n| OnboardPilot::new(&bytes, n, usvs, !no_shield),
+                        &src,
+                        episodes,
+                        seed,
+                        threads,
+                        &cfg,
+                    )?
+                }
+                (Some(policy), None) => {
+                    let bytes = std::fs::read(&policy)
+                        .with_context(|| format!("reading {}", policy.display()))?;
+                    let p = Policy::from_bytes(&bytes, &Expect::default())
+                        .with_context(|| format!("loading {}", policy.display()))?;
+                    evaluate(&p, &src, episodes, seed, threads, &cfg)?
+                }
+                (None, Some(name)) => {
+                    let spec = portpilot_protocol::ActionSpec::default();
+                    let params = VoParams::default();
+                    match Controller::by_name(&name).with_context(|| {
+                        format!(
+                            "unknown controller `{name}` (known: {})",
+                            Controller::NAMES.join(", ")
+                        )
+                    })? {
+                        Controller::Vo => evaluate_pilot(
+                            |n| Ok(VoPilot::new(params, spec, n)),
+                            &src,
+                            episodes,
+                            seed,
+                            threads,
+                            &cfg,
+                        )?,
+                        Controller::Straight => evaluate_pilot(
+                            |_| Ok(GoalSeeker::new(params, spec)),
+                            &src,
+                            episodes,
+                            seed,
+                            threads,
+                            &cfg,
+                        )?,
+                    }
+                }
+                _ => bail!("give exactly one of --policy or --controller"),
+            };
             if json {
                 println!("{}", serde_json::to_string(&summary)?);
             } else {

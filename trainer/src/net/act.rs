@@ -1,105 +1,32 @@
-//! Branch-free `exp`, `tanh` and `sigmoid` for the kernels' element-wise loops.
+//! The element-wise activations of the trainer's kernels (`tanh`, `sigmoid`, and the
+//! `exp` beneath them): the workspace's one definition in [`portpilot_protocol::mathf`],
+//! which the onboard network uses too. Invariant: the trainer and the onboard network
+//! evaluate bit-identical nonlinearities, so trainer/onboard parity is a matter of
+//! summation order only.
 //!
-//! `f32::tanh` / `f32::exp` are calls into libm that the compiler cannot vectorise:
-//! ~15 ns per `tanh` measured alone here, ~30 ns inside the cell loop, which made the
-//! element-wise work of a minibatch forward (~1 M activations) several times slower than
-//! all of its matrix products. These are straight-line arithmetic that vectorises:
-//! ~3 ns per `tanh`, ~1.5 ns per `sigmoid` on the x86-64 baseline (SSE2), ~0.6 / 0.5 ns
-//! with `-C target-cpu=native`. Accuracy, checked against f64 in the tests below: `exp`
-//! relative error < 3e-7, `tanh` and `sigmoid` absolute error < 3e-7 (measured ~9e-8) —
-//! far inside the 1e-5 trainer/onboard parity budget.
+//! They are branch-free straight-line arithmetic that vectorises in the element-wise
+//! loops of a minibatch forward and backward (~1 M activations), where a libm
+//! `f32::tanh` (~15 ns, ~30 ns inside the cell loop) would cost several times all of the
+//! matrix products. Accuracy against `f64`: `exp` relative error < 3e-7, `tanh` and
+//! `sigmoid` absolute error < 3e-7 — far inside the 1e-5 parity budget.
 
-/// `e^y`: Cody-Waite reduction `y = n ln 2 + r`, `|r| <= ln 2 / 2`, a degree-7 Taylor
-/// polynomial of `e^r` (remainder < 6e-9), and `2^n` built in the exponent bits.
-/// Arguments are clamped to `[-87, 87]` (results `1.6e-38 ..= 6.1e37`).
-#[inline(always)]
-pub(crate) fn exp(y: f32) -> f32 {
-    const LOG2_E: f32 = std::f32::consts::LOG2_E;
-    // ln 2 split so that n * LN2_HI is exact for |n| < 2^9.
-    const LN2_HI: f32 = 0.693_359_4;
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    // 1.5 * 2^23: adding it rounds to an integer and leaves the integer in the low bits.
-    const MAGIC: f32 = 12_582_912.0;
-    let y = y.clamp(-87.0, 87.0);
-    let shifted = y * LOG2_E + MAGIC;
-    let n = shifted - MAGIC;
-    let k = shifted.to_bits().wrapping_sub(MAGIC.to_bits()) as i32;
-    let r = (y - n * LN2_HI) - n * LN2_LO;
-    // Estrin's scheme: shorter dependency chains than Horner, same terms.
-    let r2 = r * r;
-    let p01 = 1.0 + r;
-    let p23 = 0.5 + r * (1.0 / 6.0);
-    let p45 = 1.0 / 24.0 + r * (1.0 / 120.0);
-    let p67 = 1.0 / 720.0 + r * (1.0 / 5040.0);
-    let p = p01 + r2 * (p23 + r2 * (p45 + r2 * p67));
-    let scale = f32::from_bits(((k + 127) as u32) << 23);
-    p * scale
-}
-
-/// `tanh(x)`: the odd Taylor series below `|x| = 1/8` (where `1 - 2 / (e^{2x} + 1)`
-/// would cancel), else `sign(x) (1 - 2 / (e^{2|x|} + 1))`; saturates to `+-1`.
-#[inline(always)]
-pub(crate) fn tanh(x: f32) -> f32 {
-    // clamp (unlike min) keeps a NaN, so NaN propagates.
-    let ax = x.abs().clamp(0.0, 10.0);
-    let x2 = x * x;
-    // x - x^3/3 + 2x^5/15 - 17x^7/315; next term < 2e-10 at |x| = 1/8.
-    let small = x * (1.0 + x2 * (-1.0 / 3.0 + x2 * (2.0 / 15.0 - x2 * (17.0 / 315.0))));
-    let large = (1.0 - 2.0 / (exp(2.0 * ax) + 1.0)).copysign(x);
-    if ax < 0.125 { small } else { large }
-}
-
-/// `1 / (1 + e^{-x})`.
-#[inline(always)]
-pub(crate) fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + exp(-x))
-}
+pub(crate) use portpilot_protocol::mathf::{sigmoid, tanh};
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn grid() -> impl Iterator<Item = f32> {
-        let dense = (-200_000..=200_000).map(|k| k as f32 * 1e-4);
-        let wide = (-1000..=1000).map(|k| k as f32 * 0.1);
-        let tiny = (-50..=50).map(|k| k as f32 * 1e-7);
-        dense
-            .chain(wide)
-            .chain(tiny)
-            .chain([f32::MIN_POSITIVE, -0.0, 0.0])
-    }
-
-    #[test]
-    fn exp_is_accurate_to_a_few_ulp() {
-        let mut worst = 0.0f64;
-        for y in (-8700..=8700).map(|k| k as f32 * 0.01) {
-            let want = f64::from(y).exp();
-            worst = worst.max(((f64::from(exp(y)) - want) / want).abs());
-        }
-        assert!(worst < 3e-7, "exp relative error {worst}");
-    }
-
     #[test]
     fn tanh_and_sigmoid_are_accurate() {
-        let (mut wt, mut ws, mut wt_rel_small) = (0.0f64, 0.0f64, 0.0f64);
-        for x in grid() {
-            let t = f64::from(x).tanh();
-            wt = wt.max((f64::from(tanh(x)) - t).abs());
-            if x != 0.0 && x.abs() < 0.125 {
-                wt_rel_small = wt_rel_small.max(((f64::from(tanh(x)) - t) / t).abs());
-            }
+        let (mut wt, mut ws) = (0.0f64, 0.0f64);
+        for x in (-200_000..=200_000).map(|k| k as f32 * 1e-4) {
+            wt = wt.max((f64::from(tanh(x)) - f64::from(x).tanh()).abs());
             let s = 1.0 / (1.0 + (-f64::from(x)).exp());
             ws = ws.max((f64::from(sigmoid(x)) - s).abs());
         }
-        println!("tanh abs {wt:.2e}, tanh rel near 0 {wt_rel_small:.2e}, sigmoid abs {ws:.2e}");
         assert!(wt < 3e-7, "tanh abs error {wt}");
-        assert!(
-            wt_rel_small < 3e-7,
-            "tanh relative error near 0 {wt_rel_small}"
-        );
         assert!(ws < 3e-7, "sigmoid abs error {ws}");
-        assert_eq!(tanh(100.0), 1.0);
-        assert_eq!(tanh(-100.0), -1.0);
+        assert_eq!((tanh(100.0), tanh(-100.0)), (1.0, -1.0));
         assert!(sigmoid(1000.0) == 1.0 && sigmoid(-1000.0) < 1e-37);
         assert!(tanh(f32::NAN).is_nan() && sigmoid(f32::NAN).is_nan());
     }

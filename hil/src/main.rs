@@ -1,0 +1,230 @@
+//! `portpilot-hil`: software- and hardware-in-the-loop runs.
+//!
+//! ```text
+//! portpilot-hil sil (--stage S | --scenario F) --policy P --episodes N [--seed S]
+//!               [--clock lockstep|realtime] [--rate-hz R] [--faults F.toml]
+//!               [--record run.mcap] [--json]
+//! portpilot-hil replay run.mcap --policy P
+//! portpilot-hil nmea --vessel ID --input tcp://HOST:PORT|DEVICE --connect ENDPOINT ...
+//! ```
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use portpilot_hil::faults::FaultPlan;
+use portpilot_hil::sil::{self, Fleet};
+use portpilot_hil::simnode::{Clock, NodeConfig, WorldSource};
+use portpilot_sim::world::WorldConfig;
+
+#[derive(Parser)]
+#[command(
+    name = "portpilot-hil",
+    version,
+    about = "SIL and HIL runs for portpilot"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ClockArg {
+    Lockstep,
+    Realtime,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// The simulator node and one autopilot process per USV over loopback zenoh.
+    Sil(SilArgs),
+    /// Re-run a recording's sensor frames through an in-process autopilot and check
+    /// that every command is byte-identical to the recorded one.
+    Replay {
+        /// The recording.
+        recording: PathBuf,
+        /// The policy the recorded autopilots ran.
+        #[arg(long)]
+        policy: PathBuf,
+        /// The recorded autopilots ran without their shield.
+        #[arg(long)]
+        no_shield: bool,
+    },
+}
+
+#[derive(clap::Args)]
+struct SilArgs {
+    /// Stage (1, 2, 3 or a sub-stage name such as 2b or 3-12v12).
+    #[arg(long, conflicts_with = "scenario")]
+    stage: Option<String>,
+    /// A scenario file.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// The policy every autopilot loads.
+    #[arg(long)]
+    policy: PathBuf,
+    /// USV-episodes to run.
+    #[arg(long, default_value_t = 8)]
+    episodes: usize,
+    /// Evaluation seed (the same episodes as `portpilot-trainer eval --seed`).
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Tick pacing.
+    #[arg(long, value_enum, default_value_t = ClockArg::Lockstep)]
+    clock: ClockArg,
+    /// Real-time tick rate, Hz (default: the policy's 2 Hz, i.e. true real time).
+    #[arg(long, default_value_t = 2.0)]
+    rate_hz: f64,
+    /// Lockstep: longest wait for a vessel's answer, ms.
+    #[arg(long, default_value_t = 2000)]
+    timeout_ms: u64,
+    /// A fault plan (TOML).
+    #[arg(long)]
+    faults: Option<PathBuf>,
+    /// Record the run to this MCAP file.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Stop after this many ticks.
+    #[arg(long)]
+    max_ticks: Option<u64>,
+    /// The `portpilot-onboard` executable (default: next to this one).
+    #[arg(long)]
+    onboard: Option<PathBuf>,
+    /// Autopilots without their shield.
+    #[arg(long)]
+    no_shield: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn source(stage: Option<&str>, scenario: Option<&PathBuf>) -> anyhow::Result<WorldSource> {
+    match (stage, scenario) {
+        (Some(s), None) => {
+            let st = portpilot_sim::stage::by_name(s)
+                .ok_or_else(|| anyhow::anyhow!("unknown stage {s:?}"))?;
+            let map = Arc::new(portpilot_sim::map::builtin(&st.map)?);
+            Ok(WorldSource::Stage(st, map))
+        }
+        (None, Some(path)) => {
+            let sc = portpilot_sim::scenario::from_file(path)
+                .map_err(|e| anyhow::anyhow!("scenario {}: {e}", path.display()))?;
+            Ok(WorldSource::Scenario(Arc::new(sc)))
+        }
+        _ => anyhow::bail!("give exactly one of --stage and --scenario"),
+    }
+}
+
+fn percentile_us(sorted: &[u64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+    Some(sorted[i.min(sorted.len() - 1)] as f64 / 1e3)
+}
+
+fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
+    let src = source(a.stage.as_deref(), a.scenario.as_ref())?;
+    let faults = match &a.faults {
+        Some(p) => FaultPlan::from_toml(
+            &std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read fault plan {}", p.display()))?,
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?,
+        None => FaultPlan::default(),
+    };
+    anyhow::ensure!(a.rate_hz > 0.0, "--rate-hz must be positive");
+    let clock = match a.clock {
+        ClockArg::Lockstep => Clock::Lockstep {
+            timeout: Duration::from_millis(a.timeout_ms),
+        },
+        ClockArg::Realtime => Clock::Realtime {
+            period: Duration::from_secs_f64(1.0 / a.rate_hz),
+        },
+    };
+    let cfg = NodeConfig {
+        source: src,
+        episodes: a.episodes,
+        seed: a.seed,
+        world: WorldConfig::default(),
+        clock,
+        faults,
+        max_ticks: a.max_ticks,
+    };
+    let fleet = Fleet {
+        onboard: a.onboard.clone().unwrap_or_else(Fleet::default_onboard),
+        policy: a.policy.clone(),
+        schedule: "frame".into(),
+        no_shield: a.no_shield,
+        extra_args: vec![],
+        start_timeout: Duration::from_secs(30),
+    };
+    let mut recorder = match &a.record {
+        Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),
+        None => None,
+    };
+    let report = sil::run(
+        &cfg,
+        &fleet,
+        None,
+        recorder
+            .as_mut()
+            .map(|r| r as &mut dyn portpilot_hil::simnode::Observer),
+    )?;
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
+    let mut lat = report.run.latencies_ns.clone();
+    lat.sort_unstable();
+    let mut out = serde_json::to_value(&report.run.summary)?;
+    out["sil"] = serde_json::json!({
+        "ticks": report.run.ticks,
+        "lockstep_timeouts": report.run.lockstep_timeouts,
+        "missed_ticks": report.run.missed_ticks,
+        "refused_commands": report.run.refused_commands,
+        "non_finite_commands": report.run.non_finite_commands,
+        "round_trip_p50_us": percentile_us(&lat, 0.5),
+        "round_trip_p99_us": percentile_us(&lat, 0.99),
+        "round_trips": lat.len(),
+        "injected": report.run.injected,
+        "autopilots": report.autopilots,
+        "crashed": report.crashed,
+    });
+    if a.json {
+        println!("{out}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    }
+    anyhow::ensure!(
+        report.crashed.is_empty(),
+        "autopilots {:?} crashed",
+        report.crashed
+    );
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match &cli.cmd {
+        Cmd::Sil(a) => sil_cmd(a),
+        Cmd::Replay {
+            recording,
+            policy,
+            no_shield,
+        } => portpilot_hil::replay::replay(recording, policy, !*no_shield).and_then(|r| {
+            println!("{}", serde_json::to_string(&r)?);
+            anyhow::ensure!(r.mismatches == 0, "{} commands differ", r.mismatches);
+            Ok(())
+        }),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("portpilot-hil: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,643 @@
+//! The NMEA bridge state: the latest own-ship heading, rate of turn and GNSS fix, and a
+//! capacity-bounded table of AIS targets, turned into a [`SensorFrame`] on demand.
+//! Invariant: input time is injected (`now_ns` on every call, the host's receive clock),
+//! so a recorded stream replays to identical frames; the target table never grows past
+//! its configured capacity.
+//!
+//! # What a frame gets
+//!
+//! * `own`: position from the freshest RMC fix (or, when RMC is stale or absent, the own
+//!   ship's AIS VDO report), projected to local metres by the map's origin and
+//!   dead-reckoned to `now` along SOG/COG; `psi` from HDT/THS (fallback: the VDO true
+//!   heading, then COG when moving faster than [`NmeaConfig::cog_heading_min_speed_m_s`]);
+//!   `u, v` = the over-ground velocity (SOG/COG) rotated into the body frame (so `v` is
+//!   the drift, current included); `r` from ROT.
+//! * `tracks`: AIS targets (VDM) within [`NmeaConfig::track_range_m`] and younger than
+//!   [`NmeaConfig::track_max_age_s`], nearest first, relative to the own ship in
+//!   world-aligned axes exactly as [`Track`] documents (`dx, dy` = target - own position,
+//!   `dvx, dvy` = target - own velocity over ground). The target's position is
+//!   dead-reckoned from its report to `now` (when [`NmeaConfig::extrapolate`]); `age_s`
+//!   stays the time since the report, which the shield turns into uncertainty. A target
+//!   without SOG/COG is taken as stationary.
+//! * `radar` and `boundary`: **NMEA provides neither.** Every sector is left at
+//!   [`RADAR_MAX_RANGE_M`] and every ray at [`BOUNDARY_MAX_RANGE_M`] ("no return"). A HIL
+//!   setup must fill them from a radar/lidar bridge or the map's ray caster before the
+//!   frame is published, or accept that the shield sees no land.
+//! * `goal_x, goal_y`: not an NMEA quantity; set by [`NmeaBridge::set_goal`].
+//!
+//! SensorFrame carries no per-field validity, so [`FrameStatus`] reports which own-ship
+//! inputs were fresh; the publisher should not publish (or the autopilot's failsafe
+//! should see) a frame whose own state is incomplete.
+
+use portpilot_protocol::frame::{heading_from_compass_deg, world_to_body};
+use portpilot_protocol::geo::GeoOrigin;
+use portpilot_protocol::messages::{
+    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACK_AGE_S, MAX_TRACKS, OwnState, RADAR_MAX_RANGE_M,
+    RADAR_SECTORS, SensorFrame, Track,
+};
+
+use super::ais::{AisMessage, AisPosition, Assembly, FragmentAssembler, FragmentError};
+use super::framing::{DEFAULT_MAX_LINE_LEN, LineFramer};
+use super::sentence::{Rejection, Rmc, Sentence, UtcDate, UtcTime, parse_line};
+use super::{KNOT_M_S, NmeaCounters};
+
+/// Bridge parameters. Every field documents its meaning, unit and default.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NmeaConfig {
+    /// The vessel whose frames these are (written to `SensorFrame::vessel_id`).
+    pub vessel_id: u32,
+    /// The map's geodetic origin: latitude/longitude -> local metres.
+    pub origin: GeoOrigin,
+    /// Longest accepted sentence, bytes without CR/LF. Default 82 (NMEA 0183).
+    pub max_line_len: usize,
+    /// Reject sentences without a `*hh` checksum. Default `true`.
+    pub require_checksum: bool,
+    /// AIS target table capacity; the target with the oldest report is evicted for a new
+    /// one. Default 128.
+    pub max_targets: usize,
+    /// A heading older than this is not fresh, s. Default 1.0 (gyros send at 10 Hz+).
+    pub heading_timeout_s: f64,
+    /// A rate of turn older than this is not fresh (and reads 0), s. Default 1.0.
+    pub rate_timeout_s: f64,
+    /// A GNSS (or VDO) fix older than this is not fresh, s. Default 2.5 (receivers send
+    /// at 1 Hz or faster).
+    pub position_timeout_s: f64,
+    /// Tracks older than this are left out of frames, s (at most `MAX_TRACK_AGE_S`).
+    /// Default 200: longer than the 3-minute interval of a class A or B station at anchor,
+    /// so moored traffic stays visible; a moving class A reports every 2-10 s and class B
+    /// every 5-30 s, so for moving targets the shield's age-grown uncertainty governs.
+    pub track_max_age_s: f32,
+    /// Targets farther than this from the own ship are left out, m. Default
+    /// `RADAR_MAX_RANGE_M` (200 m): the simulator's tracks are the vessels in radar range,
+    /// and the policy was trained on those.
+    pub track_range_m: f32,
+    /// Targets without a report for this long are deleted from the table, s. Default 600.
+    pub target_forget_s: f64,
+    /// A multi-fragment AIS message not complete within this is abandoned, s. Default 2.0
+    /// (fragments are sent back to back in one slot train).
+    pub ais_fragment_timeout_s: f64,
+    /// The own ship's MMSI, if known; otherwise learned from the first VDO position
+    /// report. VDM reports from this MMSI are not targets. Default `None`.
+    pub own_mmsi: Option<u32>,
+    /// Dead-reckon own position and targets from their report times to the frame time.
+    /// Default `true`.
+    pub extrapolate: bool,
+    /// Longest dead-reckoning interval, s; older fixes are projected no further. Default 30.
+    pub max_extrapolation_s: f64,
+    /// Below this speed over ground COG is not used as a heading fallback, m/s. Default 0.5.
+    pub cog_heading_min_speed_m_s: f64,
+}
+
+impl NmeaConfig {
+    /// The defaults documented on each field, for `vessel_id` on a map with `origin`.
+    pub fn new(vessel_id: u32, origin: GeoOrigin) -> Self {
+        Self {
+            vessel_id,
+            origin,
+            max_line_len: DEFAULT_MAX_LINE_LEN,
+            require_checksum: true,
+            max_targets: 128,
+            heading_timeout_s: 1.0,
+            rate_timeout_s: 1.0,
+            position_timeout_s: 2.5,
+            track_max_age_s: 200.0,
+            track_range_m: RADAR_MAX_RANGE_M,
+            target_forget_s: 600.0,
+            ais_fragment_timeout_s: 2.0,
+            own_mmsi: None,
+            extrapolate: true,
+            max_extrapolation_s: 30.0,
+            cog_heading_min_speed_m_s: 0.5,
+        }
+    }
+}
+
+/// A value and the receive time it arrived at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Timed<T> {
+    value: T,
+    at_ns: u64,
+}
+
+/// A position fix with its over-ground motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Fix {
+    lat_deg: f64,
+    lon_deg: f64,
+    sog_m_s: Option<f64>,
+    /// Course over ground, degrees true.
+    cog_deg: Option<f64>,
+}
+
+/// One AIS target (another station) as last reported.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AisTarget {
+    /// The station's MMSI.
+    pub mmsi: u32,
+    /// The last report's message type (1, 2, 3: class A; 18: class B).
+    pub msg_type: u8,
+    /// Latitude of the last report, degrees north.
+    pub lat_deg: f64,
+    /// Longitude of the last report, degrees east.
+    pub lon_deg: f64,
+    /// Speed over ground, m/s, if reported.
+    pub sog_m_s: Option<f64>,
+    /// Course over ground, degrees true, if reported.
+    pub cog_deg: Option<f64>,
+    /// True heading, degrees, if reported.
+    pub heading_deg: Option<u16>,
+    /// Navigation status (class A), if defined.
+    pub nav_status: Option<u8>,
+    /// Receive time of the first report, ns.
+    pub first_seen_ns: u64,
+    /// Receive time of the last report, ns.
+    pub last_seen_ns: u64,
+    /// Position reports received.
+    pub reports: u64,
+}
+
+impl AisTarget {
+    /// Seconds since the last report at `now_ns` (0 if the clock is behind the report).
+    pub fn age_s(&self, now_ns: u64) -> f64 {
+        ns_to_s(now_ns.saturating_sub(self.last_seen_ns))
+    }
+
+    /// Velocity over ground (east, north), m/s; zero when SOG is not reported, along the
+    /// heading (or zero) when COG is not.
+    fn velocity(&self) -> (f64, f64) {
+        velocity_en(
+            self.sog_m_s,
+            self.cog_deg.or(self.heading_deg.map(f64::from)),
+        )
+    }
+}
+
+/// Which own-ship inputs a frame was filled from, and how many tracks it holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FrameStatus {
+    /// `psi` came from a fresh HDT/THS (or VDO heading).
+    pub heading_fresh: bool,
+    /// `psi` was taken from the course over ground (no fresh heading sensor).
+    pub heading_from_cog: bool,
+    /// `r` came from a fresh ROT (otherwise it reads 0).
+    pub yaw_rate_fresh: bool,
+    /// `x, y` came from a fresh RMC or VDO fix.
+    pub position_fresh: bool,
+    /// `u, v` came from a fresh fix with SOG.
+    pub velocity_fresh: bool,
+    /// The fix was the own ship's AIS (VDO) because RMC was stale or absent.
+    pub position_from_vdo: bool,
+    /// Valid tracks written.
+    pub tracks: usize,
+    /// AIS targets held in the table.
+    pub targets: usize,
+}
+
+impl FrameStatus {
+    /// Whether heading (sensor or COG), position and velocity are all fresh: the own
+    /// state is complete enough to publish.
+    pub fn own_complete(&self) -> bool {
+        (self.heading_fresh || self.heading_from_cog) && self.position_fresh && self.velocity_fresh
+    }
+}
+
+fn ns_to_s(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+fn s_to_ns(s: f64) -> u64 {
+    if s.is_finite() && s > 0.0 {
+        (s * 1e9) as u64
+    } else {
+        0
+    }
+}
+
+/// Over-ground velocity (east, north) from speed and a course in degrees true.
+fn velocity_en(sog: Option<f64>, course_deg: Option<f64>) -> (f64, f64) {
+    match (sog, course_deg) {
+        (Some(s), Some(c)) => {
+            let c = c.to_radians();
+            (s * c.sin(), s * c.cos())
+        }
+        _ => (0.0, 0.0),
+    }
+}
+
+/// The NMEA bridge: frames bytes, parses, assembles AIS, keeps the latest state.
+#[derive(Debug, Clone)]
+pub struct NmeaBridge {
+    config: NmeaConfig,
+    framer: LineFramer,
+    core: Core,
+    goal: (f32, f32),
+    seq: u64,
+}
+
+/// Everything but the framer, so a framed line (borrowed from the framer) can be applied.
+#[derive(Debug, Clone)]
+struct Core {
+    counters: NmeaCounters,
+    assembler: FragmentAssembler,
+    heading: Option<Timed<f64>>,
+    rate: Option<Timed<f64>>,
+    rmc: Option<Timed<Fix>>,
+    vdo: Option<Timed<Fix>>,
+    vdo_heading: Option<Timed<f64>>,
+    utc: Option<(UtcDate, UtcTime)>,
+    own_mmsi: Option<u32>,
+    targets: Vec<AisTarget>,
+    max_targets: usize,
+    require_checksum: bool,
+}
+
+impl NmeaBridge {
+    /// A bridge with empty state. Allocates its buffers and target table here only.
+    pub fn new(config: NmeaConfig) -> Self {
+        let max_targets = config.max_targets.max(1);
+        Self {
+            framer: LineFramer::new(config.max_line_len),
+            core: Core {
+                counters: NmeaCounters::default(),
+                assembler: FragmentAssembler::new(s_to_ns(config.ais_fragment_timeout_s)),
+                heading: None,
+                rate: None,
+                rmc: None,
+                vdo: None,
+                vdo_heading: None,
+                utc: None,
+                own_mmsi: config.own_mmsi,
+                targets: Vec::with_capacity(max_targets),
+                max_targets,
+                require_checksum: config.require_checksum,
+            },
+            config,
+            goal: (0.0, 0.0),
+            seq: 0,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &NmeaConfig {
+        &self.config
+    }
+
+    /// Feeds bytes read at `now_ns` (host receive clock). Reads may split sentences
+    /// anywhere; complete sentences are applied in order.
+    pub fn push_bytes(&mut self, now_ns: u64, bytes: &[u8]) {
+        for &b in bytes {
+            if let Some(line) = self.framer.push_byte(b, &mut self.core.counters) {
+                // Rejections are counted inside; the stream goes on.
+                let _ = self.core.apply_line(now_ns, line);
+            }
+        }
+    }
+
+    /// Applies one complete line (no framing: the line is a whole sentence, with or
+    /// without its CR/LF). Returns the rejection, if any, after counting it.
+    pub fn push_line(&mut self, now_ns: u64, line: &[u8]) -> Result<(), Rejection> {
+        let line = line.strip_suffix(b"\n").unwrap_or(line);
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        self.core.counters.bytes_in += line.len() as u64;
+        self.core.apply_line(now_ns, line)
+    }
+
+    /// Abandons incomplete AIS messages past their timeout and deletes targets not heard
+    /// for `target_forget_s`. [`NmeaBridge::fill_frame`] calls it.
+    pub fn expire(&mut self, now_ns: u64) {
+        let c = &mut self.core;
+        c.counters.ais_fragment_error += c.assembler.expire(now_ns);
+        let forget = s_to_ns(self.config.target_forget_s);
+        c.targets
+            .retain(|t| now_ns.saturating_sub(t.last_seen_ns) <= forget);
+    }
+
+    /// Sets the goal written to every frame (world metres; NMEA carries no goal).
+    pub fn set_goal(&mut self, x: f32, y: f32) {
+        self.goal = (x, y);
+    }
+
+    /// The counters since construction.
+    pub fn counters(&self) -> NmeaCounters {
+        self.core.counters
+    }
+
+    /// The AIS target table, in no particular order.
+    pub fn targets(&self) -> &[AisTarget] {
+        &self.core.targets
+    }
+
+    /// The target with this MMSI, if held.
+    pub fn target(&self, mmsi: u32) -> Option<&AisTarget> {
+        self.core.targets.iter().find(|t| t.mmsi == mmsi)
+    }
+
+    /// The own ship's MMSI: configured, or learned from VDO.
+    pub fn own_mmsi(&self) -> Option<u32> {
+        self.core.own_mmsi
+    }
+
+    /// Latest UTC date and time from RMC (the GNSS clock; frames use the host clock).
+    pub fn gnss_utc(&self) -> Option<(UtcDate, UtcTime)> {
+        self.core.utc
+    }
+
+    /// Latest heading in the world convention (rad CCW from east) if fresh at `now_ns`:
+    /// the input for [`encode_htc`](super::autopilot::encode_htc).
+    pub fn heading_psi(&self, now_ns: u64) -> Option<f32> {
+        self.core
+            .heading(now_ns, &self.config)
+            .map(|deg| heading_from_compass_deg(deg as f32))
+    }
+
+    /// Fills `frame` for time `now_ns`: vessel id, a sequence number (+1 per call),
+    /// `stamp_ns = now_ns`, own state, goal, tracks; radar and boundary set to "no
+    /// return" (see the module docs). Returns what the own state was built from.
+    pub fn fill_frame(&mut self, now_ns: u64, frame: &mut SensorFrame) -> FrameStatus {
+        self.expire(now_ns);
+        self.seq += 1;
+        let cfg = &self.config;
+        let c = &self.core;
+        let mut st = FrameStatus {
+            targets: c.targets.len(),
+            ..FrameStatus::default()
+        };
+        frame.vessel_id = cfg.vessel_id;
+        frame.seq = self.seq;
+        frame.stamp_ns = now_ns;
+        frame.goal_x = self.goal.0;
+        frame.goal_y = self.goal.1;
+        frame.radar = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
+        frame.boundary = [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS];
+        frame.tracks = [Track::default(); MAX_TRACKS];
+
+        // Fix: RMC when fresh, else VDO when fresh, else the newer of the two (stale).
+        let pos_to = s_to_ns(cfg.position_timeout_s);
+        let fresh = |f: &Option<Timed<Fix>>| f.filter(|f| now_ns.saturating_sub(f.at_ns) <= pos_to);
+        let (fix, from_vdo) = match (fresh(&c.rmc), fresh(&c.vdo)) {
+            (Some(f), _) => (Some(f), false),
+            (None, Some(f)) => (Some(f), true),
+            (None, None) => match (c.rmc, c.vdo) {
+                (Some(r), Some(v)) if v.at_ns > r.at_ns => (Some(v), true),
+                (Some(r), _) => (Some(r), false),
+                (None, v) => (v, v.is_some()),
+            },
+        };
+        let fix_fresh = fix.is_some_and(|f| now_ns.saturating_sub(f.at_ns) <= pos_to);
+
+        // Heading: sensor, else COG when moving.
+        let mut psi = frame.own.psi;
+        if let Some(deg) = c.heading(now_ns, cfg) {
+            psi = heading_from_compass_deg(deg as f32);
+            st.heading_fresh = true;
+        } else if let Some(f) = fix.filter(|_| fix_fresh)
+            && let (Some(s), Some(cog)) = (f.value.sog_m_s, f.value.cog_deg)
+            && s >= cfg.cog_heading_min_speed_m_s
+        {
+            psi = heading_from_compass_deg(cog as f32);
+            st.heading_from_cog = true;
+        } else if let Some(h) = c.heading.or(c.vdo_heading) {
+            psi = heading_from_compass_deg(h.value as f32);
+        }
+
+        let rate_to = s_to_ns(cfg.rate_timeout_s);
+        let r = match c.rate {
+            Some(t) if now_ns.saturating_sub(t.at_ns) <= rate_to => {
+                st.yaw_rate_fresh = true;
+                t.value
+            }
+            _ => 0.0,
+        };
+
+        let mut own = OwnState {
+            psi,
+            r: r as f32,
+            ..OwnState::default()
+        };
+        let mut own_xy = None;
+        let mut own_v = (0.0, 0.0);
+        if let Some(f) = fix {
+            let (mut x, mut y) = cfg.origin.to_local(f.value.lat_deg, f.value.lon_deg);
+            let course = f.value.cog_deg.or(Some(90.0 - f64::from(psi).to_degrees()));
+            let (vx, vy) = velocity_en(f.value.sog_m_s, course);
+            if cfg.extrapolate {
+                let dt = ns_to_s(now_ns.saturating_sub(f.at_ns)).min(cfg.max_extrapolation_s);
+                x += vx * dt;
+                y += vy * dt;
+            }
+            let (u, v) = world_to_body(vx as f32, vy as f32, psi);
+            own.x = x as f32;
+            own.y = y as f32;
+            own.u = u;
+            own.v = v;
+            own_xy = Some((x, y));
+            own_v = (vx, vy);
+            st.position_fresh = fix_fresh;
+            st.velocity_fresh = fix_fresh && f.value.sog_m_s.is_some();
+            st.position_from_vdo = from_vdo;
+        }
+        frame.own = own;
+
+        // Tracks: nearest K within range and age.
+        if let Some((ox, oy)) = own_xy {
+            let max_age = cfg.track_max_age_s.min(MAX_TRACK_AGE_S);
+            let mut best = [(f32::INFINITY, Track::default()); MAX_TRACKS];
+            for t in &c.targets {
+                let age = t.age_s(now_ns);
+                if age as f32 > max_age {
+                    continue;
+                }
+                let (tx, ty) = cfg.origin.to_local(t.lat_deg, t.lon_deg);
+                let (tvx, tvy) = t.velocity();
+                let dt = if cfg.extrapolate {
+                    age.min(cfg.max_extrapolation_s)
+                } else {
+                    0.0
+                };
+                let (dx, dy) = (tx + tvx * dt - ox, ty + tvy * dt - oy);
+                let d = dx.hypot(dy) as f32;
+                if d > cfg.track_range_m || !d.is_finite() {
+                    continue;
+                }
+                let track = Track {
+                    dx: dx as f32,
+                    dy: dy as f32,
+                    dvx: (tvx - own_v.0) as f32,
+                    dvy: (tvy - own_v.1) as f32,
+                    age_s: age as f32,
+                    valid: true,
+                };
+                if let Some(pos) = best.iter().position(|&(bd, _)| d < bd) {
+                    best.copy_within(pos..MAX_TRACKS - 1, pos + 1);
+                    if let Some(slot) = best.get_mut(pos) {
+                        *slot = (d, track);
+                    }
+                }
+            }
+            for (slot, (d, t)) in frame.tracks.iter_mut().zip(best) {
+                if d.is_finite() {
+                    *slot = t;
+                    st.tracks += 1;
+                }
+            }
+        }
+        st
+    }
+}
+
+impl Core {
+    fn heading(&self, now_ns: u64, cfg: &NmeaConfig) -> Option<f64> {
+        let to = s_to_ns(cfg.heading_timeout_s);
+        let fresh = |h: Option<Timed<f64>>| h.filter(|h| now_ns.saturating_sub(h.at_ns) <= to);
+        fresh(self.heading)
+            .or(fresh(self.vdo_heading))
+            .map(|h| h.value)
+    }
+
+    fn apply_line(&mut self, now_ns: u64, line: &[u8]) -> Result<(), Rejection> {
+        match parse_line(line, self.require_checksum) {
+            Err(why) => {
+                self.counters.count(why);
+                Err(why)
+            }
+            Ok(s) => {
+                if self.apply(now_ns, s) {
+                    self.counters.sentences_ok += 1;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Applies a parsed sentence; `false` when an AIS fragment was rejected (counted).
+    fn apply(&mut self, now_ns: u64, s: Sentence<'_>) -> bool {
+        match s {
+            Sentence::Hdt { heading_deg } | Sentence::Ths { heading_deg, .. } => {
+                self.heading = Some(Timed {
+                    value: heading_deg,
+                    at_ns: now_ns,
+                });
+                true
+            }
+            Sentence::Rot { rate_deg_min } => {
+                // NMEA: degrees/minute, positive to starboard (clockwise). Ours: rad/s CCW.
+                self.rate = Some(Timed {
+                    value: -rate_deg_min.to_radians() / 60.0,
+                    at_ns: now_ns,
+                });
+                true
+            }
+            Sentence::Rmc(rmc) => {
+                self.apply_rmc(now_ns, &rmc);
+                true
+            }
+            Sentence::Vdm(f) => {
+                let mut abandoned = 0;
+                let r = self.assembler.push(now_ns, &f, &mut abandoned);
+                self.counters.ais_fragment_error += abandoned;
+                match r {
+                    Ok(Assembly::Pending) => true,
+                    Ok(Assembly::Complete { own, message }) => {
+                        self.apply_ais(now_ns, own, message);
+                        true
+                    }
+                    Err(FragmentError::Sequence) => {
+                        self.counters.ais_fragment_error += 1;
+                        false
+                    }
+                    Err(FragmentError::Payload(_)) => {
+                        self.counters.ais_payload_error += 1;
+                        false
+                    }
+                }
+            }
+        }
+    }
+
+    fn apply_rmc(&mut self, now_ns: u64, rmc: &Rmc) {
+        self.rmc = Some(Timed {
+            value: Fix {
+                lat_deg: rmc.lat_deg,
+                lon_deg: rmc.lon_deg,
+                sog_m_s: rmc.sog_kn.map(|k| k * KNOT_M_S),
+                cog_deg: rmc.cog_deg,
+            },
+            at_ns: now_ns,
+        });
+        if let (Some(d), Some(t)) = (rmc.date, rmc.time) {
+            self.utc = Some((d, t));
+        }
+    }
+
+    fn apply_ais(&mut self, now_ns: u64, own: bool, m: AisMessage) {
+        let p: AisPosition = match m {
+            AisMessage::Position(p) => p,
+            AisMessage::Other { .. } => {
+                self.counters.ais_unsupported_type += 1;
+                return;
+            }
+        };
+        let (Some(lat_deg), Some(lon_deg)) = (p.lat_deg, p.lon_deg) else {
+            self.counters.ais_no_position += 1;
+            return;
+        };
+        let sog_m_s = p.sog_kn.map(|k| k * KNOT_M_S);
+        if own {
+            if self.own_mmsi.is_none() {
+                self.own_mmsi = Some(p.mmsi);
+            }
+            self.vdo = Some(Timed {
+                value: Fix {
+                    lat_deg,
+                    lon_deg,
+                    sog_m_s,
+                    cog_deg: p.cog_deg,
+                },
+                at_ns: now_ns,
+            });
+            if let Some(h) = p.heading_deg {
+                self.vdo_heading = Some(Timed {
+                    value: f64::from(h),
+                    at_ns: now_ns,
+                });
+            }
+            return;
+        }
+        if self.own_mmsi == Some(p.mmsi) {
+            return;
+        }
+        let report = AisTarget {
+            mmsi: p.mmsi,
+            msg_type: p.msg_type,
+            lat_deg,
+            lon_deg,
+            sog_m_s,
+            cog_deg: p.cog_deg,
+            heading_deg: p.heading_deg,
+            nav_status: p.nav_status,
+            first_seen_ns: now_ns,
+            last_seen_ns: now_ns,
+            reports: 1,
+        };
+        if let Some(t) = self.targets.iter_mut().find(|t| t.mmsi == p.mmsi) {
+            *t = AisTarget {
+                first_seen_ns: t.first_seen_ns,
+                reports: t.reports + 1,
+                ..report
+            };
+            return;
+        }
+        if self.targets.len() >= self.max_targets
+            && let Some(oldest) = self
+                .targets
+                .iter()
+                .enumerate()
+                .min_by_key(|(_, t)| t.last_seen_ns)
+                .map(|(i, _)| i)
+        {
+            self.targets.swap_remove(oldest);
+            self.counters.ais_targets_evicted += 1;
+        }
+        self.targets.push(report);
+    }
+}

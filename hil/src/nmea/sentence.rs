@@ -1,0 +1,470 @@
+//! One NMEA 0183 line -> one typed [`Sentence`]: character check, optional NMEA 4 tag
+//! block, `*hh` checksum, talker-agnostic address, and the fields of HDT, THS, ROT, RMC
+//! and VDM/VDO. Invariant: every failure is a [`Rejection`] naming its cause; no panics,
+//! no allocation (fields are borrowed from the line).
+
+/// Why a line was dropped (each maps to one [`NmeaCounters`](super::NmeaCounters) field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rejection {
+    /// A byte outside printable ASCII, or a malformed address field.
+    BadCharacter,
+    /// No `*hh` checksum although checksums are required.
+    MissingChecksum,
+    /// The checksum did not match, or was not two hex digits ending the line.
+    BadChecksum,
+    /// The NMEA 4 tag block was malformed or failed its own checksum.
+    BadTagBlock,
+    /// A well-formed sentence of a type this module does not use.
+    UnknownSentence,
+    /// A field that does not parse or is out of range, or too few fields.
+    UnparsableField,
+    /// The sentence's own status says its data is not valid.
+    NotValid,
+}
+
+/// THS mode indicator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ThsMode {
+    /// `A`: autonomous (a measured heading).
+    Autonomous,
+    /// `E`: estimated (dead reckoning).
+    Estimated,
+    /// `S`: simulator.
+    Simulator,
+}
+
+/// UTC time of day from RMC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UtcTime {
+    /// Hour, 0..=23.
+    pub hour: u8,
+    /// Minute, 0..=59.
+    pub minute: u8,
+    /// Seconds with fraction, `[0, 61)` (60 for a leap second).
+    pub second: f64,
+}
+
+/// UTC date from RMC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UtcDate {
+    /// Full year (two-digit years 80..99 are 1980..1999, 00..79 are 2000..2079).
+    pub year: u16,
+    /// Month, 1..=12.
+    pub month: u8,
+    /// Day, 1..=31.
+    pub day: u8,
+}
+
+/// A valid RMC (recommended minimum GNSS data). Sentences with status `V` or mode `N`
+/// are rejected as [`Rejection::NotValid`] before this is built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rmc {
+    /// UTC time of the fix, if present.
+    pub time: Option<UtcTime>,
+    /// Latitude, degrees north (negative south).
+    pub lat_deg: f64,
+    /// Longitude, degrees east (negative west).
+    pub lon_deg: f64,
+    /// Speed over ground, knots, if present.
+    pub sog_kn: Option<f64>,
+    /// Course over ground, degrees true (clockwise from north), if present.
+    pub cog_deg: Option<f64>,
+    /// UTC date of the fix, if present.
+    pub date: Option<UtcDate>,
+    /// Mode indicator (NMEA 2.3+): `A`, `D`, `E`, `F`, `R`, `S`, ... if present.
+    pub mode: Option<u8>,
+}
+
+/// One AIS radio fragment (`!--VDM` from other stations, `!--VDO` own ship).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VdmFragment<'a> {
+    /// `true` for VDO (the own ship's transponder), `false` for VDM.
+    pub own: bool,
+    /// Total fragments of the message, 1..=9.
+    pub count: u8,
+    /// This fragment's number, 1..=count.
+    pub number: u8,
+    /// Sequential message id 0..=9 linking the fragments of a multi-fragment message.
+    pub seq_id: Option<u8>,
+    /// Radio channel (`A`, `B`, `1`, `2`), if given.
+    pub channel: Option<u8>,
+    /// Armoured 6-bit payload characters.
+    pub payload: &'a [u8],
+    /// Fill bits appended to the payload to reach a multiple of 6, 0..=5.
+    pub fill_bits: u8,
+}
+
+/// A parsed sentence of a type the bridge uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sentence<'a> {
+    /// HDT: true heading, degrees clockwise from north.
+    Hdt {
+        /// Heading, degrees true, `[0, 360)`.
+        heading_deg: f64,
+    },
+    /// THS: true heading and status (mode `M` and `V` are rejected as not valid).
+    Ths {
+        /// Heading, degrees true, `[0, 360)`.
+        heading_deg: f64,
+        /// Mode indicator.
+        mode: ThsMode,
+    },
+    /// ROT: rate of turn, degrees per minute, positive = bow turns to starboard.
+    Rot {
+        /// Rate of turn, degrees per minute (`-` = to port).
+        rate_deg_min: f64,
+    },
+    /// RMC: a valid GNSS fix.
+    Rmc(Rmc),
+    /// VDM/VDO: one AIS fragment.
+    Vdm(VdmFragment<'a>),
+}
+
+/// XOR of every byte: the NMEA checksum of the bytes between the start delimiter and `*`.
+pub fn checksum(body: &[u8]) -> u8 {
+    body.iter().fold(0u8, |acc, &b| acc ^ b)
+}
+
+/// An uppercase hex digit's value. NMEA 0183 writes checksums as `0-9`, `A-F`; lowercase
+/// is refused so that every single-bit error in a sentence (the checksum included) is
+/// detected: `A`..`F` and `a`..`f` differ in one bit.
+fn hex_value(b: u8) -> Option<u8> {
+    match b {
+        b'0'..=b'9' => Some(b - b'0'),
+        b'A'..=b'F' => Some(b - b'A' + 10),
+        _ => None,
+    }
+}
+
+/// Splits `body*hh` into `body` and checks the checksum: `Ok(body)` without the `*hh`.
+fn verify_checksum(data: &[u8], require: bool) -> Result<&[u8], Rejection> {
+    match data.iter().rposition(|&b| b == b'*') {
+        None if require => Err(Rejection::MissingChecksum),
+        None => Ok(data),
+        Some(star) => {
+            let (body, tail) = data.split_at(star);
+            match tail {
+                [_, h, l] => match (hex_value(*h), hex_value(*l)) {
+                    (Some(h), Some(l)) if (h << 4 | l) == checksum(body) => Ok(body),
+                    _ => Err(Rejection::BadChecksum),
+                },
+                _ => Err(Rejection::BadChecksum),
+            }
+        }
+    }
+}
+
+/// Checks a tag block `\content*hh\` (the content's checksum is required) and returns the
+/// rest of the line after it.
+fn strip_tag_block(line: &[u8]) -> Result<&[u8], Rejection> {
+    let Some(inner) = line.strip_prefix(b"\\") else {
+        return Ok(line);
+    };
+    let Some(close) = inner.iter().position(|&b| b == b'\\') else {
+        return Err(Rejection::BadTagBlock);
+    };
+    let (tag, rest) = inner.split_at(close);
+    let rest = rest.get(1..).unwrap_or_default();
+    match verify_checksum(tag, true) {
+        Ok(_) => Ok(rest),
+        Err(_) => Err(Rejection::BadTagBlock),
+    }
+}
+
+/// Comma-separated fields of a sentence body (after the address field).
+struct Fields<'a> {
+    it: core::slice::Split<'a, u8, fn(&u8) -> bool>,
+}
+
+fn is_comma(b: &u8) -> bool {
+    *b == b','
+}
+
+impl<'a> Fields<'a> {
+    fn new(data: &'a [u8]) -> Self {
+        Self {
+            it: data.split(is_comma as fn(&u8) -> bool),
+        }
+    }
+    /// The next field; a missing field is an error.
+    fn next(&mut self) -> Result<&'a [u8], Rejection> {
+        self.it.next().ok_or(Rejection::UnparsableField)
+    }
+    /// The next field, or an empty slice when the sentence has no more fields.
+    fn next_opt(&mut self) -> &'a [u8] {
+        self.it.next().unwrap_or_default()
+    }
+}
+
+/// A decimal number made only of digits, at most one `.`, and an optional leading sign
+/// (no exponents, no `inf`/`nan`). `Ok(None)` for an empty field.
+pub fn parse_decimal(f: &[u8]) -> Result<Option<f64>, Rejection> {
+    if f.is_empty() {
+        return Ok(None);
+    }
+    let digits = match f {
+        [b'-' | b'+', rest @ ..] => rest,
+        _ => f,
+    };
+    let dots = digits.iter().filter(|&&b| b == b'.').count();
+    if digits.is_empty()
+        || dots > 1
+        || !digits.iter().any(u8::is_ascii_digit)
+        || !digits.iter().all(|&b| b.is_ascii_digit() || b == b'.')
+    {
+        return Err(Rejection::UnparsableField);
+    }
+    let s = core::str::from_utf8(f).map_err(|_| Rejection::UnparsableField)?;
+    s.parse::<f64>()
+        .map(Some)
+        .map_err(|_| Rejection::UnparsableField)
+}
+
+fn parse_uint(f: &[u8]) -> Result<u32, Rejection> {
+    if f.is_empty() || f.len() > 9 || !f.iter().all(u8::is_ascii_digit) {
+        return Err(Rejection::UnparsableField);
+    }
+    Ok(f.iter()
+        .fold(0u32, |acc, &b| acc * 10 + u32::from(b - b'0')))
+}
+
+fn two_digits(f: &[u8]) -> Result<u8, Rejection> {
+    match f {
+        [a, b] if a.is_ascii_digit() && b.is_ascii_digit() => Ok((a - b'0') * 10 + (b - b'0')),
+        _ => Err(Rejection::UnparsableField),
+    }
+}
+
+fn heading_field(f: &[u8]) -> Result<Option<f64>, Rejection> {
+    match parse_decimal(f)? {
+        Some(h) if (0.0..=360.0).contains(&h) => Ok(Some(if h >= 360.0 { 0.0 } else { h })),
+        Some(_) => Err(Rejection::UnparsableField),
+        None => Ok(None),
+    }
+}
+
+fn single_char(f: &[u8]) -> Result<Option<u8>, Rejection> {
+    match f {
+        [] => Ok(None),
+        [c] => Ok(Some(*c)),
+        _ => Err(Rejection::UnparsableField),
+    }
+}
+
+/// `ddmm.mmmm` (latitude, `deg_digits = 2`) or `dddmm.mmmm` (longitude, 3) with its
+/// hemisphere letter, to signed degrees.
+fn parse_coordinate(
+    f: &[u8],
+    hemi: &[u8],
+    deg_digits: usize,
+    pos: u8,
+    neg: u8,
+) -> Result<f64, Rejection> {
+    if f.len() < deg_digits + 2 || !f.iter().take(deg_digits).all(u8::is_ascii_digit) {
+        return Err(Rejection::UnparsableField);
+    }
+    let (d, m) = f.split_at(deg_digits);
+    let deg = f64::from(parse_uint(d)?);
+    let min = parse_decimal(m)?.ok_or(Rejection::UnparsableField)?;
+    if !(0.0..60.0).contains(&min) || m.first() == Some(&b'-') || m.first() == Some(&b'+') {
+        return Err(Rejection::UnparsableField);
+    }
+    let v = deg + min / 60.0;
+    let limit = if deg_digits == 2 { 90.0 } else { 180.0 };
+    if v > limit {
+        return Err(Rejection::UnparsableField);
+    }
+    match hemi {
+        [c] if *c == pos => Ok(v),
+        [c] if *c == neg => Ok(-v),
+        _ => Err(Rejection::UnparsableField),
+    }
+}
+
+fn parse_time(f: &[u8]) -> Result<Option<UtcTime>, Rejection> {
+    if f.is_empty() {
+        return Ok(None);
+    }
+    if f.len() < 6 {
+        return Err(Rejection::UnparsableField);
+    }
+    let (hm, s) = f.split_at(4);
+    let hour = two_digits(hm.get(..2).unwrap_or_default())?;
+    let minute = two_digits(hm.get(2..).unwrap_or_default())?;
+    let second = parse_decimal(s)?.ok_or(Rejection::UnparsableField)?;
+    if hour > 23
+        || minute > 59
+        || !(0.0..61.0).contains(&second)
+        || !s[..2.min(s.len())].iter().all(u8::is_ascii_digit)
+    {
+        return Err(Rejection::UnparsableField);
+    }
+    Ok(Some(UtcTime {
+        hour,
+        minute,
+        second,
+    }))
+}
+
+fn parse_date(f: &[u8]) -> Result<Option<UtcDate>, Rejection> {
+    match f {
+        [] => Ok(None),
+        [d0, d1, m0, m1, y0, y1] => {
+            let day = two_digits(&[*d0, *d1])?;
+            let month = two_digits(&[*m0, *m1])?;
+            let yy = u16::from(two_digits(&[*y0, *y1])?);
+            if !(1..=31).contains(&day) || !(1..=12).contains(&month) {
+                return Err(Rejection::UnparsableField);
+            }
+            let year = if yy >= 80 { 1900 + yy } else { 2000 + yy };
+            Ok(Some(UtcDate { year, month, day }))
+        }
+        _ => Err(Rejection::UnparsableField),
+    }
+}
+
+fn parse_hdt(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let h = heading_field(f.next()?)?;
+    let t = f.next_opt();
+    if !(t.is_empty() || t == b"T") {
+        return Err(Rejection::UnparsableField);
+    }
+    match h {
+        Some(heading_deg) => Ok(Sentence::Hdt { heading_deg }),
+        None => Err(Rejection::NotValid),
+    }
+}
+
+fn parse_ths(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let h = heading_field(f.next()?)?;
+    let mode = match single_char(f.next()?)? {
+        Some(b'A') => ThsMode::Autonomous,
+        Some(b'E') => ThsMode::Estimated,
+        Some(b'S') => ThsMode::Simulator,
+        Some(b'M' | b'V') => return Err(Rejection::NotValid),
+        _ => return Err(Rejection::UnparsableField),
+    };
+    match h {
+        Some(heading_deg) => Ok(Sentence::Ths { heading_deg, mode }),
+        None => Err(Rejection::NotValid),
+    }
+}
+
+fn parse_rot(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let rate = parse_decimal(f.next()?)?;
+    let status = single_char(f.next()?)?;
+    if rate.is_some_and(|r| r.abs() > 9999.9) {
+        return Err(Rejection::UnparsableField);
+    }
+    match (rate, status) {
+        (Some(rate_deg_min), Some(b'A')) => Ok(Sentence::Rot { rate_deg_min }),
+        (_, Some(b'V')) | (None, Some(b'A')) => Err(Rejection::NotValid),
+        _ => Err(Rejection::UnparsableField),
+    }
+}
+
+fn parse_rmc(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let time = parse_time(f.next()?)?;
+    let status = single_char(f.next()?)?;
+    let (lat, ns, lon, ew) = (f.next()?, f.next()?, f.next()?, f.next()?);
+    let sog = parse_decimal(f.next()?)?;
+    let cog = heading_field(f.next()?)?;
+    let date = parse_date(f.next()?)?;
+    let _magvar = parse_decimal(f.next_opt())?;
+    let _magvar_dir = f.next_opt();
+    let mode = single_char(f.next_opt())?;
+    match status {
+        Some(b'A') => {}
+        Some(b'V') => return Err(Rejection::NotValid),
+        _ => return Err(Rejection::UnparsableField),
+    }
+    if mode == Some(b'N') {
+        return Err(Rejection::NotValid);
+    }
+    if sog.is_some_and(|s| !(0.0..=9999.9).contains(&s)) {
+        return Err(Rejection::UnparsableField);
+    }
+    let lat_deg = parse_coordinate(lat, ns, 2, b'N', b'S')?;
+    let lon_deg = parse_coordinate(lon, ew, 3, b'E', b'W')?;
+    Ok(Sentence::Rmc(Rmc {
+        time,
+        lat_deg,
+        lon_deg,
+        sog_kn: sog,
+        cog_deg: cog,
+        date,
+        mode,
+    }))
+}
+
+fn parse_vdm(mut f: Fields<'_>, own: bool) -> Result<Sentence<'_>, Rejection> {
+    let count = parse_uint(f.next()?)?;
+    let number = parse_uint(f.next()?)?;
+    let seq = f.next()?;
+    let channel = single_char(f.next()?)?;
+    let payload = f.next()?;
+    let fill = parse_uint(f.next()?)?;
+    if !(1..=9).contains(&count) || !(1..=count).contains(&number) || fill > 5 {
+        return Err(Rejection::UnparsableField);
+    }
+    let seq_id = match seq {
+        [] => None,
+        [d] if d.is_ascii_digit() => Some(d - b'0'),
+        _ => return Err(Rejection::UnparsableField),
+    };
+    if payload.is_empty() {
+        return Err(Rejection::UnparsableField);
+    }
+    Ok(Sentence::Vdm(VdmFragment {
+        own,
+        count: count as u8,
+        number: number as u8,
+        seq_id,
+        channel,
+        payload,
+        fill_bits: fill as u8,
+    }))
+}
+
+/// Parses one framed line (optional tag block, then `$...` or `!...`, no terminator).
+///
+/// Checks, in order: printable ASCII only ([`Rejection::BadCharacter`]); the tag block
+/// ([`Rejection::BadTagBlock`]); the checksum ([`Rejection::MissingChecksum`] only when
+/// `require_checksum`, [`Rejection::BadChecksum`]); the address (`$` + 2-letter talker +
+/// 3-letter id, or `$P...` proprietary, which is unknown); the fields.
+pub fn parse_line(line: &[u8], require_checksum: bool) -> Result<Sentence<'_>, Rejection> {
+    if !line.iter().all(|&b| (0x20..0x7f).contains(&b)) {
+        return Err(Rejection::BadCharacter);
+    }
+    let sentence = strip_tag_block(line)?;
+    let (start, data) = match sentence.split_first() {
+        Some((&s @ (b'$' | b'!'), rest)) => (s, rest),
+        _ => return Err(Rejection::BadCharacter),
+    };
+    let body = verify_checksum(data, require_checksum)?;
+    let (address, fields) = match body.iter().position(|&b| b == b',') {
+        Some(i) => (&body[..i], &body[i + 1..]),
+        None => (body, &body[body.len()..]),
+    };
+    if address.is_empty()
+        || !address
+            .iter()
+            .all(|&b| b.is_ascii_uppercase() || b.is_ascii_digit())
+    {
+        return Err(Rejection::BadCharacter);
+    }
+    if address.first() == Some(&b'P') || address.len() != 5 {
+        return Err(Rejection::UnknownSentence);
+    }
+    let id = &address[2..];
+    let f = Fields::new(fields);
+    match (start, id) {
+        (b'$', b"HDT") => parse_hdt(f),
+        (b'$', b"THS") => parse_ths(f),
+        (b'$', b"ROT") => parse_rot(f),
+        (b'$', b"RMC") => parse_rmc(f),
+        (b'!', b"VDM") => parse_vdm(f, false),
+        (b'!', b"VDO") => parse_vdm(f, true),
+        _ => Err(Rejection::UnknownSentence),
+    }
+}

@@ -1,0 +1,174 @@
+//! SIL orchestration: the simulator node in this process, one `portpilot-onboard run`
+//! process per USV, all on loopback zenoh in peer mode with multicast scouting off and
+//! explicit endpoints (the node listens on a free port; every autopilot connects to
+//! it). Liveliness tells the node who is up; at the end every child gets SIGTERM and is
+//! waited for, and its final status line is collected.
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::{Child, Command as Process, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use portpilot_onboard::node::{NetConfig, free_loopback_port};
+
+use crate::simnode::{NodeConfig, Observer, RunReport, SimNode};
+
+/// How the autopilot processes are started.
+#[derive(Debug, Clone)]
+pub struct Fleet {
+    /// The `portpilot-onboard` executable.
+    pub onboard: PathBuf,
+    /// The policy file every autopilot loads.
+    pub policy: PathBuf,
+    /// Autopilot schedule (`frame` for lockstep runs and latency measurements).
+    pub schedule: String,
+    /// Run the autopilots without their shield.
+    pub no_shield: bool,
+    /// Extra arguments for every autopilot (e.g. credentials).
+    pub extra_args: Vec<String>,
+    /// Longest wait for every autopilot to come alive.
+    pub start_timeout: Duration,
+}
+
+impl Fleet {
+    /// The `portpilot-onboard` next to the running executable (the cargo target
+    /// directory layout), or `portpilot-onboard` on the `PATH`.
+    pub fn default_onboard() -> PathBuf {
+        std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(|d| d.join("portpilot-onboard")))
+            .filter(|p| p.exists())
+            .unwrap_or_else(|| PathBuf::from("portpilot-onboard"))
+    }
+}
+
+/// A finished SIL run.
+#[derive(Debug)]
+pub struct SilReport {
+    /// The node's report.
+    pub run: RunReport,
+    /// Each autopilot's final status line (JSON), by vessel.
+    pub autopilots: Vec<serde_json::Value>,
+    /// Autopilots that exited with a failure or had to be killed.
+    pub crashed: Vec<u32>,
+}
+
+struct Children(Vec<(u32, Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn terminate(pid: u32) {
+    // SIGTERM through kill(1): std has no signal API and the child handles SIGTERM.
+    let _ = Process::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+}
+
+/// Runs a SIL session: node settings `node` (its network fields are overwritten with a
+/// fresh loopback endpoint unless `listen` is given), `fleet` of autopilots, one per
+/// USV of the node's worlds.
+pub fn run(
+    cfg: &NodeConfig,
+    fleet: &Fleet,
+    net: Option<NetConfig>,
+    observer: Option<&mut dyn Observer>,
+) -> anyhow::Result<SilReport> {
+    let usvs = cfg.source.usvs();
+    let net = match net {
+        Some(n) => n,
+        None => {
+            let port = free_loopback_port().context("no free loopback port")?;
+            NetConfig::loopback_peer(Some(format!("tcp/127.0.0.1:{port}")), vec![])
+        }
+    };
+    let endpoint = net
+        .listen
+        .first()
+        .cloned()
+        .ok_or_else(|| anyhow::anyhow!("the simulator node must listen on an endpoint"))?;
+    let session = net.open()?;
+    let node = SimNode::new(session, usvs)?;
+    let mut children = Children(Vec::with_capacity(usvs));
+    for v in 0..usvs as u32 {
+        let mut p = Process::new(&fleet.onboard);
+        p.args(["run", "--vessel", &v.to_string(), "--connect", &endpoint])
+            .arg("--policy")
+            .arg(&fleet.policy)
+            .args(["--schedule", &fleet.schedule, "--status-every", "1"])
+            .args(&fleet.extra_args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        if fleet.no_shield {
+            p.arg("--no-shield");
+        }
+        let child = p
+            .spawn()
+            .with_context(|| format!("cannot start {}", fleet.onboard.display()))?;
+        children.0.push((v, child));
+    }
+    let vessels: Vec<u32> = (0..usvs as u32).collect();
+    if let Err(e) = node.wait_alive(&vessels, fleet.start_timeout) {
+        let mut why = String::new();
+        for (v, c) in &mut children.0 {
+            if let Ok(Some(st)) = c.try_wait() {
+                let mut err = String::new();
+                if let Some(s) = c.stderr.as_mut() {
+                    let _ = s.read_to_string(&mut err);
+                }
+                why.push_str(&format!("\n  autopilot {v} exited ({st}): {}", err.trim()));
+            }
+        }
+        return Err(e.context(format!("SIL start-up failed{why}")));
+    }
+    let run = node.run(cfg, observer);
+    // Stop every child cleanly, whatever the run's outcome.
+    for (_, c) in &children.0 {
+        terminate(c.id());
+    }
+    let mut autopilots = Vec::with_capacity(usvs);
+    let mut crashed = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    for (v, c) in &mut children.0 {
+        let status = loop {
+            match c.try_wait()? {
+                Some(s) => break Some(s),
+                None if Instant::now() > deadline => break None,
+                None => std::thread::sleep(Duration::from_millis(10)),
+            }
+        };
+        let mut out = String::new();
+        if let Some(s) = c.stdout.as_mut() {
+            let _ = s.read_to_string(&mut out);
+        }
+        match status {
+            Some(s) if s.success() => {
+                let line = out.lines().last().unwrap_or("{}");
+                autopilots.push(
+                    serde_json::from_str(line)
+                        .with_context(|| format!("autopilot {v}'s final line: {line:?}"))?,
+                );
+            }
+            _ => {
+                crashed.push(*v);
+                autopilots.push(serde_json::Value::Null);
+            }
+        }
+    }
+    node.close()?;
+    Ok(SilReport {
+        run: run?,
+        autopilots,
+        crashed,
+    })
+}

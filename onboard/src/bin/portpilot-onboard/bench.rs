@@ -1,0 +1,121 @@
+//! `bench`: the tick timed on realistic input, with allocations counted.
+//!
+//! Each tick gets the next frame as wire bytes (the deployed path: decode, failsafe,
+//! observation, LSTM step, shield), from the closed-loop transit of [`crate::scene`] or
+//! from a file of recorded frames. Only the `tick` call is timed and only it runs with
+//! the allocation counter on; a deliberate allocation at the end proves the counter
+//! live.
+
+use std::time::Instant;
+
+use anyhow::Context;
+use portpilot_onboard::autopilot::FrameInput;
+use portpilot_protocol::{Command, Mode, SensorFrame, WireMessage};
+
+use crate::alloc::{allocations, count_on_this_thread};
+use crate::scene::Scene;
+use crate::{BenchArgs, autopilot_config, load};
+
+enum Source {
+    Scene(Scene),
+    File { bytes: Vec<u8>, next: usize },
+}
+
+impl Source {
+    /// Writes the next frame's bytes into `buf`.
+    fn next(&mut self, last: &Command, buf: &mut [u8]) -> anyhow::Result<()> {
+        match self {
+            Self::Scene(s) => {
+                s.step(last).encode(buf)?;
+            }
+            Self::File { bytes, next } => {
+                let n = SensorFrame::WIRE_LEN;
+                let frames = bytes.len() / n;
+                let k = *next % frames;
+                buf.copy_from_slice(&bytes[k * n..(k + 1) * n]);
+                *next += 1;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn percentile(sorted: &[u64], q: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+    sorted[i.min(sorted.len() - 1)] as f64 / 1e3
+}
+
+/// Runs the bench and prints its figures.
+pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.ticks > 0, "--ticks must be positive");
+    let mut ap = load(&args.policy, autopilot_config(0, 500, true))?;
+    let mut src = match &args.frames {
+        None => Source::Scene(Scene::new(args.seed)),
+        Some(path) => {
+            let bytes = std::fs::read(path)
+                .with_context(|| format!("cannot read frames {}", path.display()))?;
+            let n = SensorFrame::WIRE_LEN;
+            anyhow::ensure!(
+                !bytes.is_empty() && bytes.len() % n == 0,
+                "{}: {} bytes is not a whole number of {n}-byte SensorFrames",
+                path.display(),
+                bytes.len()
+            );
+            Source::File { bytes, next: 0 }
+        }
+    };
+    let warmup = (args.ticks / 10).max(100);
+    let mut times = Vec::with_capacity(args.ticks);
+    let mut buf = vec![0u8; SensorFrame::WIRE_LEN];
+    let mut last = Command::default();
+    let (mut overrides, mut failsafe) = (0u64, 0u64);
+    let before = allocations();
+    for k in 0..warmup + args.ticks {
+        src.next(&last, &mut buf)?;
+        let now_ns = k as u64 * 500_000_000;
+        count_on_this_thread(true);
+        let t0 = Instant::now();
+        let cmd = ap.tick(now_ns, FrameInput::Bytes(&buf));
+        let dt = t0.elapsed();
+        count_on_this_thread(false);
+        last = cmd;
+        if k >= warmup {
+            times.push(dt.as_nanos() as u64);
+            overrides += u64::from(cmd.mode == Mode::ShieldOverride);
+            failsafe += u64::from(cmd.mode == Mode::Failsafe);
+        }
+    }
+    let in_loop = allocations() - before;
+    // The counter is live: one deliberate allocation with counting on is seen.
+    count_on_this_thread(true);
+    let probe = std::hint::black_box(vec![0u8; 64]);
+    count_on_this_thread(false);
+    drop(probe);
+    anyhow::ensure!(
+        allocations() - before == in_loop + 1,
+        "the allocation counter is not live"
+    );
+    times.sort_unstable();
+    let mean = times.iter().sum::<u64>() as f64 / times.len() as f64 / 1e3;
+    let out = serde_json::json!({
+        "ticks": args.ticks,
+        "source": match &args.frames {
+            None => format!("scene seed {}", args.seed),
+            Some(p) => p.display().to_string(),
+        },
+        "p50_us": percentile(&times, 0.5),
+        "p99_us": percentile(&times, 0.99),
+        "p999_us": percentile(&times, 0.999),
+        "max_us": percentile(&times, 1.0),
+        "mean_us": mean,
+        "allocations": in_loop,
+        "shield_override_ticks": overrides,
+        "failsafe_ticks": failsafe,
+    });
+    if args.json {
+        println!("{out}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    }
+    Ok(())
+}

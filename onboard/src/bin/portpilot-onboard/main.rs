@@ -1,0 +1,225 @@
+//! `portpilot-onboard`: the deployable autopilot process.
+//!
+//! * `run`: joins the vessel's zenoh network, takes the latest `SensorFrame` on
+//!   `portpilot/<vessel>/sensors`, ticks the autopilot on its own thread and publishes
+//!   `Command` and `Status`; declares the liveliness token `portpilot/<vessel>/alive`;
+//!   stops cleanly on SIGINT/SIGTERM and prints its final status as one JSON line.
+//! * `bench`: replays realistic frames through the tick and prints its latency
+//!   percentiles and the allocations counted inside the loop.
+//! * `check`: validates a policy file and runs its self-test.
+
+mod alloc;
+mod bench;
+mod run;
+mod scene;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand, ValueEnum};
+use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
+use portpilot_onboard::failsafe::FailsafeConfig;
+use portpilot_onboard::node::NetConfig;
+use portpilot_protocol::TICK_PERIOD_NS;
+use portpilot_protocol::policy::{Expect, Policy};
+
+#[derive(Parser)]
+#[command(
+    name = "portpilot-onboard",
+    version,
+    about = "The onboard USV autopilot"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+/// When the tick runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Schedule {
+    /// On absolute deadlines of the tick period, with the latest frame (deployment).
+    Deadline,
+    /// On each frame's arrival, with the sensor's clock as the autopilot's; a watchdog
+    /// ticks with nothing when no frame comes (lockstep SIL, sensor-driven vessels).
+    Frame,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the autopilot for one vessel over zenoh.
+    Run(RunArgs),
+    /// Time the tick on realistic frames and count its allocations.
+    Bench(BenchArgs),
+    /// Validate a policy file (format, checksum, layout, tick, self-test).
+    Check {
+        /// The policy file.
+        #[arg(long)]
+        policy: PathBuf,
+        /// The tick period the policy must have been trained at, ms.
+        #[arg(long, default_value_t = TICK_PERIOD_NS / 1_000_000)]
+        tick_ms: u64,
+    },
+}
+
+/// `run`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// The policy file.
+    #[arg(long)]
+    pub policy: PathBuf,
+    /// The vessel this autopilot commands.
+    #[arg(long)]
+    pub vessel: u32,
+    /// Tick period, ms; the policy file must have been trained at it.
+    #[arg(long, default_value_t = TICK_PERIOD_NS / 1_000_000)]
+    pub tick_ms: u64,
+    /// When the tick runs.
+    #[arg(long, value_enum, default_value_t = Schedule::Deadline)]
+    pub schedule: Schedule,
+    /// Frame schedule: tick with nothing after this long without a frame, ms
+    /// (default: the tick period).
+    #[arg(long)]
+    pub watchdog_ms: Option<u64>,
+    /// Zenoh endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh client mode (through a router) instead of peer mode.
+    #[arg(long)]
+    pub client: bool,
+    /// Turn zenoh multicast scouting on.
+    #[arg(long)]
+    pub multicast: bool,
+    /// Zenoh user name (user/password authentication).
+    #[arg(long, requires = "password")]
+    pub user: Option<String>,
+    /// Zenoh password.
+    #[arg(long, requires = "user")]
+    pub password: Option<String>,
+    /// A zenoh configuration file (JSON5) applied before the options above.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    /// Let the policy command the vessel without the safety shield (comparisons only).
+    #[arg(long)]
+    pub no_shield: bool,
+    /// Publish a Status every this many ticks.
+    #[arg(long, default_value_t = 1)]
+    pub status_every: u64,
+    /// Stop after this many ticks (default: run until SIGINT/SIGTERM).
+    #[arg(long)]
+    pub max_ticks: Option<u64>,
+}
+
+impl RunArgs {
+    /// The zenoh settings these arguments describe.
+    pub fn net(&self) -> NetConfig {
+        NetConfig {
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+            client: self.client,
+            multicast: self.multicast,
+            credentials: self.user.clone().zip(self.password.clone()),
+            credentials_file: None,
+            config_file: self.zenoh_config.clone(),
+        }
+    }
+}
+
+/// `bench`'s arguments.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// The policy file.
+    #[arg(long)]
+    pub policy: PathBuf,
+    /// Ticks to time (after a warm-up of a tenth as many).
+    #[arg(long, default_value_t = 100_000)]
+    pub ticks: usize,
+    /// Scene seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Frames to replay instead of the built-in scene: a file of concatenated
+    /// `SensorFrame` wire messages for one vessel.
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The autopilot configuration for a tick period.
+pub fn autopilot_config(vessel: u32, tick_ms: u64, shield: bool) -> AutopilotConfig {
+    let tick_period_ns = tick_ms * 1_000_000;
+    AutopilotConfig {
+        vessel_id: vessel,
+        tick_period_ns,
+        failsafe: FailsafeConfig::for_tick(tick_period_ns),
+        shield_enabled: shield,
+        ..AutopilotConfig::default()
+    }
+}
+
+/// Reads and loads a policy into an autopilot, with the file named in every error.
+pub fn load(path: &PathBuf, config: AutopilotConfig) -> anyhow::Result<Autopilot> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("cannot read policy {}", path.display()))?;
+    Autopilot::new(&bytes, config)
+        .map_err(|e| anyhow::anyhow!("policy {} refused: {e}", path.display()))
+}
+
+fn check(policy: &PathBuf, tick_ms: u64) -> anyhow::Result<()> {
+    let bytes = std::fs::read(policy)
+        .with_context(|| format!("cannot read policy {}", policy.display()))?;
+    let tick_period_ns = tick_ms * 1_000_000;
+    let expect = Expect {
+        tick_period_ns: Some(tick_period_ns),
+        ..Expect::default()
+    };
+    let p = Policy::from_bytes(&bytes, &expect)
+        .map_err(|e| anyhow::anyhow!("policy {} refused: {e}", policy.display()))?;
+    let ap = load(policy, autopilot_config(0, tick_ms, true))?;
+    let g = ap.golden_report();
+    let out = serde_json::json!({
+        "policy": policy.display().to_string(),
+        "ok": true,
+        "layers": p.arch.layers,
+        "tick_period_ns": p.tick_period_ns,
+        "action": {
+            "yaw_rate_max": p.action.yaw_rate_max,
+            "surge_min": p.action.surge_min,
+            "surge_max": p.action.surge_max,
+        },
+        "provenance": {
+            "command": p.provenance.command,
+            "seed": p.provenance.seed,
+            "steps": p.provenance.steps,
+            "git_rev": p.provenance.git_rev,
+        },
+        "self_test": {
+            "first_mean": g.first_mean,
+            "first_value": g.first_value,
+            "last_mean": g.last_mean,
+            "last_value": g.last_value,
+        },
+    });
+    println!("{out}");
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.cmd {
+        Cmd::Run(args) => run::run(&args),
+        Cmd::Bench(args) => bench::bench(&args),
+        Cmd::Check { policy, tick_ms } => check(&policy, tick_ms),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("portpilot-onboard: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,403 @@
+//! `run`: the autopilot process.
+//!
+//! Three threads, and only fixed-size buffers cross between them:
+//!
+//! ```text
+//!  zenoh runtime ──callback──► Inbox (latest frame, [u8; N] under a mutex + condvar)
+//!                                   │ copy out
+//!                              tick thread: Autopilot::tick* → encode Command / Status
+//!                                   │ try_send([u8; M])   (bounded, preallocated)
+//!  zenoh publishers ◄── I/O thread ◄┘
+//! ```
+//!
+//! The tick thread never allocates, never blocks on the network and never waits for the
+//! I/O thread: a full outgoing queue drops the message and counts it. Zenoh allocates on
+//! its own threads (the callback copies into the inbox; the I/O thread builds payloads).
+//!
+//! Deadline schedule: tick `k` starts at `t0 + k * period` (absolute deadlines, so
+//! jitter does not accumulate); a tick that starts after the next deadline is an overrun
+//! and the missed deadlines are skipped, not bunched. Frame schedule: a tick per
+//! arriving frame on the sensor's clock ([`Autopilot::tick_on_arrival`]), and, once the
+//! first frame has arrived, a watchdog tick with nothing after `watchdog` without frames.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use portpilot_onboard::autopilot::{Autopilot, FrameInput};
+use portpilot_protocol::keys::{self, Topic};
+use portpilot_protocol::{Command, SensorFrame, Status, WireMessage};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+
+use crate::{RunArgs, Schedule, autopilot_config, load};
+
+/// Inbox capacity: one byte more than a frame, so an oversized message still fails to
+/// decode (as trailing bytes) instead of being cut to a valid-looking frame.
+const RX_CAP: usize = SensorFrame::WIRE_LEN + 1;
+
+/// Outgoing buffer size: the larger of a Command and a Status.
+const OUT_CAP: usize = if Command::WIRE_LEN > Status::WIRE_LEN {
+    Command::WIRE_LEN
+} else {
+    Status::WIRE_LEN
+};
+
+/// Outgoing queue depth (messages): a few ticks' worth.
+const OUT_DEPTH: usize = 64;
+
+struct Slot {
+    buf: [u8; RX_CAP],
+    len: usize,
+    fresh: bool,
+}
+
+/// The latest received frame, handed from zenoh's callback to the tick thread.
+pub struct Inbox {
+    slot: Mutex<Slot>,
+    ready: Condvar,
+    received: AtomicU64,
+    overwritten: AtomicU64,
+}
+
+impl Inbox {
+    fn new() -> Self {
+        Self {
+            slot: Mutex::new(Slot {
+                buf: [0; RX_CAP],
+                len: 0,
+                fresh: false,
+            }),
+            ready: Condvar::new(),
+            received: AtomicU64::new(0),
+            overwritten: AtomicU64::new(0),
+        }
+    }
+
+    /// Stores a message as the latest (zenoh's thread).
+    fn put(&self, bytes: &[u8]) {
+        let n = bytes.len().min(RX_CAP);
+        let mut s = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        s.buf[..n].copy_from_slice(&bytes[..n]);
+        s.len = n;
+        if s.fresh {
+            self.overwritten.fetch_add(1, Ordering::Relaxed);
+        }
+        s.fresh = true;
+        self.received.fetch_add(1, Ordering::Relaxed);
+        drop(s);
+        self.ready.notify_one();
+    }
+
+    /// Copies out the latest message if one arrived since the last take; its length.
+    fn take(&self, out: &mut [u8; RX_CAP]) -> Option<usize> {
+        let mut s = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        Self::take_locked(&mut s, out)
+    }
+
+    fn take_locked(s: &mut Slot, out: &mut [u8; RX_CAP]) -> Option<usize> {
+        if !s.fresh {
+            return None;
+        }
+        s.fresh = false;
+        out[..s.len].copy_from_slice(&s.buf[..s.len]);
+        Some(s.len)
+    }
+
+    /// Waits up to `timeout` for a message and copies it out.
+    fn wait_take(&self, out: &mut [u8; RX_CAP], timeout: Duration) -> Option<usize> {
+        let s = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        let (mut s, _) = self
+            .ready
+            .wait_timeout_while(s, timeout, |s| !s.fresh)
+            .unwrap_or_else(PoisonError::into_inner);
+        Self::take_locked(&mut s, out)
+    }
+}
+
+#[derive(Clone, Copy)]
+enum OutTopic {
+    Cmd,
+    Status,
+}
+
+struct Out {
+    topic: OutTopic,
+    len: usize,
+    buf: [u8; OUT_CAP],
+}
+
+/// What the tick thread reports at the end.
+struct TickReport {
+    status: Status,
+    dropped_out: u64,
+    encode_errors: u64,
+}
+
+struct Outbox {
+    tx: SyncSender<Out>,
+    dropped: u64,
+    encode_errors: u64,
+}
+
+impl Outbox {
+    fn send<M: WireMessage>(&mut self, topic: OutTopic, m: &M) {
+        let mut msg = Out {
+            topic,
+            len: 0,
+            buf: [0; OUT_CAP],
+        };
+        match m.encode(&mut msg.buf) {
+            Ok(n) => {
+                msg.len = n;
+                if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
+                    self.tx.try_send(msg)
+                {
+                    self.dropped += 1;
+                }
+            }
+            Err(_) => self.encode_errors += 1,
+        }
+    }
+}
+
+struct TickLoop {
+    ap: Autopilot,
+    inbox: Arc<Inbox>,
+    out: Outbox,
+    stop: Arc<AtomicBool>,
+    period: Duration,
+    status_every: u64,
+    max_ticks: Option<u64>,
+    rx: [u8; RX_CAP],
+}
+
+impl TickLoop {
+    fn emit(&mut self, cmd: &Command, compute: Duration, overrun: bool) {
+        self.ap.record_timing(compute.as_nanos() as u64, overrun);
+        self.out.send(OutTopic::Cmd, cmd);
+        let ticks = self.ap.status().ticks;
+        if self.status_every > 0 && ticks.is_multiple_of(self.status_every) {
+            let st = self.ap.status();
+            self.out.send(OutTopic::Status, &st);
+        }
+    }
+
+    fn done(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+            || self.max_ticks.is_some_and(|m| self.ap.status().ticks >= m)
+    }
+
+    fn deadline(&mut self) {
+        let t0 = Instant::now();
+        let mut k: u32 = 0;
+        while !self.done() {
+            let deadline = t0 + self.period * k;
+            let now = Instant::now();
+            if deadline > now {
+                // Sleep in short slices so a stop request is seen promptly.
+                let wait = (deadline - now).min(Duration::from_millis(50));
+                thread::sleep(wait);
+                continue;
+            }
+            let start = Instant::now();
+            let n = self.inbox.take(&mut self.rx);
+            let now_ns = (start - t0).as_nanos() as u64;
+            let input = match n {
+                Some(n) => FrameInput::Bytes(&self.rx[..n]),
+                None => FrameInput::Nothing,
+            };
+            let cmd = self.ap.tick(now_ns, input);
+            let compute = start.elapsed();
+            // Overrun: this tick began after the next deadline had already passed.
+            let overrun = start >= deadline + self.period;
+            self.emit(&cmd, compute, overrun);
+            k += 1;
+            // Skip deadlines already missed rather than running them back to back.
+            let after = Instant::now();
+            while t0 + self.period * (k + 1) <= after {
+                k += 1;
+            }
+        }
+    }
+
+    fn frame(&mut self, watchdog: Duration) {
+        let mut last_tick = Instant::now();
+        // The watchdog arms at the first frame: before it the vessel is in its start-up
+        // minimum-risk state and there is no stream to go stale.
+        let mut armed = false;
+        while !self.done() {
+            // Wake at least every 50 ms to see a stop request.
+            let remaining = watchdog.saturating_sub(last_tick.elapsed());
+            let n = self
+                .inbox
+                .wait_take(&mut self.rx, remaining.min(Duration::from_millis(50)));
+            let start = Instant::now();
+            let cmd = match n {
+                Some(n) => {
+                    armed = true;
+                    self.ap.tick_on_arrival(&self.rx[..n])
+                }
+                None if armed && last_tick.elapsed() >= watchdog => {
+                    let elapsed = last_tick.elapsed().as_nanos() as u64;
+                    self.ap.tick_watchdog(elapsed)
+                }
+                None => continue,
+            };
+            last_tick = start;
+            self.emit(&cmd, start.elapsed(), false);
+        }
+    }
+}
+
+fn io_loop(
+    rx: Receiver<Out>,
+    cmd: zenoh::pubsub::Publisher<'static>,
+    status: zenoh::pubsub::Publisher<'static>,
+) -> u64 {
+    let mut errors = 0u64;
+    for m in rx {
+        let bytes = m.buf[..m.len].to_vec();
+        let r = match m.topic {
+            OutTopic::Cmd => cmd.put(bytes).wait(),
+            OutTopic::Status => status.put(bytes).wait(),
+        };
+        if let Err(e) = r {
+            errors += 1;
+            if errors <= 5 {
+                eprintln!("portpilot-onboard: publish failed: {e}");
+            }
+        }
+    }
+    errors
+}
+
+/// Runs the autopilot until SIGINT/SIGTERM (or `--max-ticks`).
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.tick_ms > 0, "--tick-ms must be positive");
+    let config = autopilot_config(args.vessel, args.tick_ms, !args.no_shield);
+    let ap = load(&args.policy, config)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("cannot install the signal handlers")?;
+    }
+
+    let session = args.net().open()?;
+    let v = args.vessel;
+    let inbox = Arc::new(Inbox::new());
+    let sink = Arc::clone(&inbox);
+    let sub = session
+        .declare_subscriber(keys::key(v, Topic::Sensors))
+        .callback(move |sample| sink.put(&sample.payload().to_bytes()))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot subscribe to the sensors: {e}"))?;
+    let cmd_pub = session
+        .declare_publisher(keys::key(v, Topic::Cmd))
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare the command publisher: {e}"))?;
+    let status_pub = session
+        .declare_publisher(keys::key(v, Topic::Status))
+        .congestion_control(CongestionControl::Drop)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare the status publisher: {e}"))?;
+    let token = session
+        .liveliness()
+        .declare_token(keys::key(v, Topic::Alive))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare the liveliness token: {e}"))?;
+
+    let (tx, rx) = sync_channel::<Out>(OUT_DEPTH);
+    let io = thread::Builder::new()
+        .name("zenoh-io".into())
+        .spawn(move || io_loop(rx, cmd_pub, status_pub))
+        .context("cannot start the I/O thread")?;
+    let period = Duration::from_millis(args.tick_ms);
+    let schedule = args.schedule;
+    let watchdog = args.watchdog_ms.map_or(period, Duration::from_millis);
+    let mut tl = TickLoop {
+        ap,
+        inbox: Arc::clone(&inbox),
+        out: Outbox {
+            tx,
+            dropped: 0,
+            encode_errors: 0,
+        },
+        stop: Arc::clone(&stop),
+        period,
+        status_every: args.status_every,
+        max_ticks: args.max_ticks,
+        rx: [0; RX_CAP],
+    };
+    eprintln!(
+        "portpilot-onboard: vessel {v}: {} schedule, tick {} ms, shield {}",
+        match schedule {
+            Schedule::Deadline => "deadline",
+            Schedule::Frame => "frame",
+        },
+        args.tick_ms,
+        if args.no_shield { "off" } else { "on" }
+    );
+    let ticker = thread::Builder::new()
+        .name("tick".into())
+        .spawn(move || {
+            match schedule {
+                Schedule::Deadline => tl.deadline(),
+                Schedule::Frame => tl.frame(watchdog),
+            }
+            TickReport {
+                status: tl.ap.status(),
+                dropped_out: tl.out.dropped,
+                encode_errors: tl.out.encode_errors,
+            }
+        })
+        .context("cannot start the tick thread")?;
+    let report = ticker
+        .join()
+        .map_err(|_| anyhow::anyhow!("the tick thread panicked"))?;
+    // The tick thread's sender is gone: the I/O thread drains the queue and ends.
+    let publish_errors = io
+        .join()
+        .map_err(|_| anyhow::anyhow!("the I/O thread panicked"))?;
+    drop(token);
+    drop(sub);
+    session
+        .close()
+        .wait()
+        .map_err(|e| anyhow::anyhow!("closing the session: {e}"))?;
+    let s = report.status;
+    let out = serde_json::json!({
+        "vessel": v,
+        "ticks": s.ticks,
+        "overruns": s.overruns,
+        "max_tick_ns": s.max_tick_ns,
+        "frames_received": inbox.received.load(Ordering::Relaxed),
+        "frames_overwritten": inbox.overwritten.load(Ordering::Relaxed),
+        "frames_ok": s.frames_ok,
+        "frames_crc": s.frames_crc,
+        "frames_malformed": s.frames_malformed,
+        "frames_invalid": s.frames_invalid,
+        "frames_out_of_order": s.frames_out_of_order,
+        "frames_missed": s.frames_missed,
+        "stale_events": s.stale_events,
+        "stuck_events": s.stuck_events,
+        "policy_non_finite": s.policy_non_finite,
+        "shield_overrides": s.shield_overrides,
+        "failsafe_ticks": s.failsafe_ticks,
+        "outgoing_dropped": report.dropped_out,
+        "encode_errors": report.encode_errors,
+        "publish_errors": publish_errors,
+    });
+    println!("{out}");
+    eprintln!(
+        "portpilot-onboard: vessel {v}: stopped after {} ticks",
+        s.ticks
+    );
+    Ok(())
+}

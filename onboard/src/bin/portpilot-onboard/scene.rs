@@ -1,0 +1,200 @@
+//! A closed-loop harbour transit for `bench`: the own vessel follows the commands the
+//! autopilot gives it (first-order response of surge and yaw rate) along a 160 m wide
+//! channel, meeting a stream of scripted vessels — head-on, crossing from either side,
+//! overtaken — so that the tick sees what it sees in port: tracks appearing and
+//! leaving, radar returns from hulls and quays, the boundary close on one side, and the
+//! shield engaging when the policy lets a target close in.
+
+use portpilot_protocol::messages::{
+    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS,
+    SensorFrame, Track, radar_sector_of,
+};
+use portpilot_protocol::{Command, TICK_PERIOD_S};
+
+/// Half the channel's width, m (quays at y = +-80).
+const HALF_WIDTH: f32 = 80.0;
+/// Scripted vessels alive at once.
+const TARGETS: usize = 10;
+
+#[derive(Clone, Copy, Default)]
+struct Target {
+    x: f32,
+    y: f32,
+    vx: f32,
+    vy: f32,
+}
+
+/// A small, seeded generator (SplitMix64), so a bench run is reproducible.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
+    }
+}
+
+/// The transit scene.
+pub struct Scene {
+    own: OwnState,
+    targets: [Target; TARGETS],
+    rng: Rng,
+    seq: u64,
+    stamp_ns: u64,
+}
+
+impl Scene {
+    /// A scene from a seed.
+    pub fn new(seed: u64) -> Self {
+        let mut s = Self {
+            own: OwnState {
+                x: 0.0,
+                y: -20.0,
+                psi: 0.0,
+                u: 1.5,
+                v: 0.0,
+                r: 0.0,
+            },
+            targets: [Target::default(); TARGETS],
+            rng: Rng(seed),
+            seq: 0,
+            stamp_ns: 0,
+        };
+        for i in 0..TARGETS {
+            s.targets[i] = s.spawn();
+        }
+        s
+    }
+
+    /// A new scripted vessel somewhere ahead of the own vessel.
+    fn spawn(&mut self) -> Target {
+        let ahead = self.own.x + self.rng.uniform(60.0, 400.0);
+        match self.rng.next() % 4 {
+            // Head-on, in the opposite lane or close to ours.
+            0 => Target {
+                x: ahead,
+                y: self.rng.uniform(-40.0, 40.0),
+                vx: -self.rng.uniform(1.0, 3.0),
+                vy: 0.0,
+            },
+            // Crossing from starboard (south) or port (north).
+            1 | 2 => {
+                let side = if self.rng.next().is_multiple_of(2) {
+                    -1.0
+                } else {
+                    1.0
+                };
+                Target {
+                    x: ahead,
+                    y: side * HALF_WIDTH * 0.9,
+                    vx: self.rng.uniform(-0.5, 0.5),
+                    vy: -side * self.rng.uniform(0.8, 2.0),
+                }
+            }
+            // Slower vessel being overtaken.
+            _ => Target {
+                x: self.own.x + self.rng.uniform(20.0, 120.0),
+                y: self.own.y + self.rng.uniform(-10.0, 10.0),
+                vx: self.rng.uniform(0.3, 0.9),
+                vy: 0.0,
+            },
+        }
+    }
+
+    /// Advances one tick under the last command and returns the next frame.
+    pub fn step(&mut self, cmd: &Command) -> SensorFrame {
+        let dt = TICK_PERIOD_S;
+        let o = &mut self.own;
+        // First-order actuator response, time constants ~2 s (surge) and ~1 s (yaw).
+        o.u += (cmd.surge_speed - o.u) * (dt / 2.0);
+        o.r += (cmd.yaw_rate - o.r) * (dt / 1.0);
+        o.psi = (o.psi + o.r * dt + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
+            - std::f32::consts::PI;
+        let (s, c) = o.psi.sin_cos();
+        o.x += o.u * c * dt;
+        o.y = (o.y + o.u * s * dt).clamp(-HALF_WIDTH + 2.0, HALF_WIDTH - 2.0);
+        for i in 0..TARGETS {
+            let t = &mut self.targets[i];
+            t.x += t.vx * dt;
+            t.y += t.vy * dt;
+            let gone = t.x < self.own.x - 150.0 || t.y.abs() > HALF_WIDTH;
+            if gone {
+                self.targets[i] = self.spawn();
+            }
+        }
+        self.seq += 1;
+        self.stamp_ns += (dt * 1e9) as u64;
+        self.frame()
+    }
+
+    fn frame(&self) -> SensorFrame {
+        let o = self.own;
+        let (s, c) = o.psi.sin_cos();
+        let (vx, vy) = (o.u * c - o.v * s, o.u * s + o.v * c);
+        let mut f = SensorFrame {
+            vessel_id: 0,
+            seq: self.seq,
+            stamp_ns: self.stamp_ns,
+            mission: 0,
+            own: o,
+            goal_x: o.x + 600.0,
+            goal_y: 0.0,
+            ..SensorFrame::default()
+        };
+        // Tracks: nearest first.
+        let mut near: [(f32, usize); TARGETS] = [(f32::MAX, 0); TARGETS];
+        for (i, t) in self.targets.iter().enumerate() {
+            near[i] = ((t.x - o.x).hypot(t.y - o.y), i);
+        }
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (slot, &(d, i)) in f.tracks.iter_mut().zip(near.iter()).take(MAX_TRACKS) {
+            if d > 400.0 {
+                continue;
+            }
+            let t = self.targets[i];
+            *slot = Track {
+                dx: t.x - o.x,
+                dy: t.y - o.y,
+                dvx: t.vx - vx,
+                dvy: t.vy - vy,
+                age_s: 0.5 * (i % 3) as f32,
+                valid: true,
+            };
+            if d < RADAR_MAX_RANGE_M {
+                let bearing_ccw = (t.y - o.y).atan2(t.x - o.x) - o.psi;
+                let k = radar_sector_of((-bearing_ccw).rem_euclid(std::f32::consts::TAU));
+                if let Some(r) = f.radar.get_mut(k) {
+                    *r = r.min(d);
+                }
+            }
+        }
+        // Quays: distance along each boundary ray to y = +-HALF_WIDTH.
+        for (j, b) in f.boundary.iter_mut().enumerate() {
+            let ang = o.psi - j as f32 * std::f32::consts::TAU / BOUNDARY_DIRS as f32;
+            let dy = ang.sin();
+            let d = if dy > 1e-3 {
+                (HALF_WIDTH - o.y) / dy
+            } else if dy < -1e-3 {
+                (-HALF_WIDTH - o.y) / dy
+            } else {
+                f32::MAX
+            };
+            *b = d.clamp(0.0, BOUNDARY_MAX_RANGE_M);
+        }
+        for (k, r) in f.radar.iter_mut().enumerate() {
+            let ang = o.psi - k as f32 * std::f32::consts::TAU / RADAR_SECTORS as f32;
+            let dy = ang.sin();
+            if dy.abs() > 1e-3 {
+                let wall = if dy > 0.0 { HALF_WIDTH } else { -HALF_WIDTH };
+                *r = r.min(((wall - o.y) / dy).clamp(0.0, RADAR_MAX_RANGE_M));
+            }
+        }
+        f
+    }
+}

@@ -1,0 +1,159 @@
+//! Zenoh session settings shared by every portpilot process (the onboard autopilot, the
+//! SIL simulator node, the NMEA bridge): one place that turns command-line choices into a
+//! `zenoh::Config`, so all of them speak the same way.
+//!
+//! Defaults are those of a vessel network or a SIL run on one host: peer mode, multicast
+//! scouting **off** (peers meet only at the endpoints given, so parallel runs on one
+//! machine never find each other), TCP endpoints written out in full
+//! (`tcp/127.0.0.1:7447`). Authentication is zenoh's user/password scheme; access
+//! control is a zenoh ACL file given with `config_file` (see the `hil` crate's secure
+//! SIL configuration).
+//!
+//! Only with the `node` feature: the library core never links zenoh.
+
+use std::fmt;
+use std::path::PathBuf;
+
+/// How a process joins the zenoh network.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct NetConfig {
+    /// Endpoints to connect to, e.g. `tcp/127.0.0.1:7447`.
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7448`; empty: listen nowhere.
+    pub listen: Vec<String>,
+    /// Client mode (through a router) instead of peer mode.
+    pub client: bool,
+    /// Multicast scouting on (off by default: peers meet only at explicit endpoints).
+    pub multicast: bool,
+    /// User name and password for zenoh's user/password authentication.
+    pub credentials: Option<(String, String)>,
+    /// The `user:password` dictionary file a listening node checks peers against.
+    pub credentials_file: Option<PathBuf>,
+    /// A full zenoh configuration file (JSON5) applied first; the fields above are
+    /// applied on top of it (e.g. an access-control list lives there).
+    pub config_file: Option<PathBuf>,
+}
+
+/// A setting zenoh refused, with the key it was given for.
+#[derive(Debug)]
+pub struct NetConfigError {
+    /// The configuration key (or file) at fault.
+    pub key: String,
+    /// Zenoh's explanation.
+    pub reason: String,
+}
+
+impl fmt::Display for NetConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "zenoh configuration `{}`: {}", self.key, self.reason)
+    }
+}
+
+impl std::error::Error for NetConfigError {}
+
+fn json_str(s: &str) -> String {
+    serde_json::Value::String(s.to_owned()).to_string()
+}
+
+fn json_list(items: &[String]) -> String {
+    serde_json::Value::Array(
+        items
+            .iter()
+            .map(|s| serde_json::Value::String(s.clone()))
+            .collect(),
+    )
+    .to_string()
+}
+
+impl NetConfig {
+    /// Peer mode on loopback: listen on `listen` and connect to each of `connect`.
+    pub fn loopback_peer(listen: Option<String>, connect: Vec<String>) -> Self {
+        Self {
+            listen: listen.into_iter().collect(),
+            connect,
+            ..Self::default()
+        }
+    }
+
+    /// The zenoh configuration these settings describe.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, NetConfigError> {
+        let mut cfg = match &self.config_file {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| NetConfigError {
+                key: path.display().to_string(),
+                reason: e.to_string(),
+            })?,
+            None => zenoh::Config::default(),
+        };
+        let mut set = |key: &str, value: String| {
+            cfg.insert_json5(key, &value).map_err(|e| NetConfigError {
+                key: key.to_owned(),
+                reason: e.to_string(),
+            })
+        };
+        set(
+            "mode",
+            json_str(if self.client { "client" } else { "peer" }),
+        )?;
+        set("scouting/multicast/enabled", self.multicast.to_string())?;
+        set("connect/endpoints", json_list(&self.connect))?;
+        set("listen/endpoints", json_list(&self.listen))?;
+        if let Some((user, password)) = &self.credentials {
+            set("transport/auth/usrpwd/user", json_str(user))?;
+            set("transport/auth/usrpwd/password", json_str(password))?;
+        }
+        if let Some(file) = &self.credentials_file {
+            set(
+                "transport/auth/usrpwd/dictionary_file",
+                json_str(&file.display().to_string()),
+            )?;
+        }
+        Ok(cfg)
+    }
+
+    /// Opens a session with these settings.
+    pub fn open(&self) -> Result<zenoh::Session, NetConfigError> {
+        use zenoh::Wait;
+        let cfg = self.zenoh_config()?;
+        zenoh::open(cfg).wait().map_err(|e| NetConfigError {
+            key: "session".to_owned(),
+            reason: e.to_string(),
+        })
+    }
+}
+
+/// A TCP port on 127.0.0.1 that was free a moment ago (bound, then released), for tests
+/// and SIL runs that must not collide with anything else on the host.
+pub fn free_loopback_port() -> std::io::Result<u16> {
+    let l = std::net::TcpListener::bind(("127.0.0.1", 0))?;
+    Ok(l.local_addr()?.port())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_settings_reach_the_zenoh_config() {
+        let n = NetConfig {
+            credentials: Some(("sim".into(), "s3cret".into())),
+            ..NetConfig::loopback_peer(
+                Some("tcp/127.0.0.1:7999".into()),
+                vec!["tcp/127.0.0.1:7998".into()],
+            )
+        };
+        let cfg = n.zenoh_config().unwrap();
+        let get = |k: &str| cfg.get_json(k).unwrap();
+        assert_eq!(get("mode"), "\"peer\"");
+        assert_eq!(get("scouting/multicast/enabled"), "false");
+        assert_eq!(get("listen/endpoints"), "[\"tcp/127.0.0.1:7999\"]");
+        assert_eq!(get("connect/endpoints"), "[\"tcp/127.0.0.1:7998\"]");
+        assert_eq!(get("transport/auth/usrpwd/user"), "\"sim\"");
+    }
+
+    #[test]
+    fn a_bad_endpoint_is_refused_with_its_key() {
+        let n = NetConfig::loopback_peer(Some("nonsense".into()), vec![]);
+        let e = n.zenoh_config().unwrap_err();
+        assert_eq!(e.key, "listen/endpoints");
+    }
+}

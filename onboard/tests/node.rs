@@ -1,0 +1,314 @@
+//! The `portpilot-onboard` binary over zenoh: a test peer listens on a free loopback
+//! port, the autopilot process connects to it, declares its liveliness token, answers
+//! every sensor frame with a command (frame schedule) or ticks on its own deadlines
+//! (deadline schedule), publishes its status, counts a corrupted frame, and on SIGTERM
+//! withdraws its token and exits cleanly with its final counters. `check` and `bench`
+//! are exercised too.
+#![cfg(feature = "node")]
+
+mod common;
+
+use std::io::Read;
+use std::path::PathBuf;
+use std::process::{Command as Process, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::open_water;
+use portpilot_onboard::node::{NetConfig, free_loopback_port};
+use portpilot_protocol::keys::{self, Topic};
+use portpilot_protocol::{Command, Mode, SensorFrame, Status, TICK_PERIOD_NS, WireMessage};
+use zenoh::Wait;
+
+const BIN: &str = env!("CARGO_BIN_EXE_portpilot-onboard");
+
+fn policy() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../policies/default.safetensors")
+}
+
+fn wait_for(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !ok() {
+        assert!(t0.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn frame(vessel: u32, seq: u64) -> Vec<u8> {
+    let mut f: SensorFrame = open_water(seq, 1.5);
+    f.vessel_id = vessel;
+    let mut b = vec![0u8; SensorFrame::WIRE_LEN];
+    f.encode(&mut b).unwrap();
+    b
+}
+
+struct Peer {
+    session: zenoh::Session,
+    cmds: Arc<Mutex<Vec<Command>>>,
+    statuses: Arc<Mutex<Vec<Status>>>,
+    alive: Arc<Mutex<Vec<bool>>>,
+    _subs: Vec<zenoh::pubsub::Subscriber<()>>,
+    endpoint: String,
+}
+
+fn peer(vessel: u32) -> Peer {
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let session = NetConfig::loopback_peer(Some(endpoint.clone()), vec![])
+        .open()
+        .unwrap();
+    let cmds = Arc::new(Mutex::new(Vec::new()));
+    let statuses = Arc::new(Mutex::new(Vec::new()));
+    let alive = Arc::new(Mutex::new(Vec::new()));
+    let c = Arc::clone(&cmds);
+    let s = Arc::clone(&statuses);
+    let a = Arc::clone(&alive);
+    let subs = vec![
+        session
+            .declare_subscriber(keys::key(vessel, Topic::Cmd))
+            .callback(move |x| {
+                let cmd = Command::decode(&x.payload().to_bytes()).unwrap();
+                c.lock().unwrap().push(cmd);
+            })
+            .wait()
+            .unwrap(),
+        session
+            .declare_subscriber(keys::key(vessel, Topic::Status))
+            .callback(move |x| {
+                let st = Status::decode(&x.payload().to_bytes()).unwrap();
+                s.lock().unwrap().push(st);
+            })
+            .wait()
+            .unwrap(),
+        session
+            .liveliness()
+            .declare_subscriber(keys::key(vessel, Topic::Alive))
+            .history(true)
+            .callback(move |x| {
+                a.lock()
+                    .unwrap()
+                    .push(x.kind() == zenoh::sample::SampleKind::Put);
+            })
+            .wait()
+            .unwrap(),
+    ];
+    Peer {
+        session,
+        cmds,
+        statuses,
+        alive,
+        _subs: subs,
+        endpoint,
+    }
+}
+
+fn spawn(p: &Peer, vessel: u32, extra: &[&str]) -> std::process::Child {
+    Process::new(BIN)
+        .args([
+            "run",
+            "--vessel",
+            &vessel.to_string(),
+            "--connect",
+            &p.endpoint,
+        ])
+        .arg("--policy")
+        .arg(policy())
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn sigterm_and_collect(mut child: std::process::Child) -> serde_json::Value {
+    let ok = Process::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "no exit after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let mut out = String::new();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(status.success(), "exit {status}: {err}");
+    serde_json::from_str(out.lines().last().unwrap()).unwrap()
+}
+
+#[test]
+fn frame_schedule_answers_every_frame_and_stops_cleanly_on_sigterm() {
+    let vessel = 3;
+    let p = peer(vessel);
+    let child = spawn(&p, vessel, &["--schedule", "frame"]);
+    let alive = Arc::clone(&p.alive);
+    wait_for("the liveliness token", Duration::from_secs(30), || {
+        alive.lock().unwrap().last() == Some(&true)
+    });
+    let publisher = p
+        .session
+        .declare_publisher(keys::key(vessel, Topic::Sensors))
+        .wait()
+        .unwrap();
+    let n = 40u64;
+    for seq in 1..=n {
+        let mut b = frame(vessel, seq);
+        if seq == 20 {
+            b[100] ^= 0x08; // one corrupted frame: counted, held over
+        }
+        publisher.put(b).wait().unwrap();
+        let cmds = Arc::clone(&p.cmds);
+        wait_for("the answer", Duration::from_secs(10), || {
+            cmds.lock().unwrap().len() as u64 >= seq
+        });
+    }
+    let cmds = p.cmds.lock().unwrap().clone();
+    assert_eq!(cmds.len() as u64, n, "one command per frame");
+    for (k, c) in cmds.iter().enumerate() {
+        assert_eq!(c.vessel_id, vessel);
+        assert_eq!(c.seq, k as u64 + 1);
+        assert!(c.yaw_rate.is_finite() && c.surge_speed.is_finite());
+        assert_ne!(c.mode, Mode::Failsafe, "tick {k}: {c:?}");
+    }
+    // The frame clock: each command is stamped with its frame's source stamp.
+    assert_eq!(cmds[0].stamp_ns, TICK_PERIOD_NS);
+    assert_eq!(cmds[18].sensor_seq, 19);
+    assert_eq!(cmds[19].sensor_seq, 19, "the corrupted frame is held over");
+    let statuses = Arc::clone(&p.statuses);
+    wait_for("statuses", Duration::from_secs(5), || {
+        statuses.lock().unwrap().len() as u64 >= n
+    });
+    let last = *p.statuses.lock().unwrap().last().unwrap();
+    assert_eq!((last.frames_crc, last.frames_ok), (1, n - 1));
+
+    let fin = sigterm_and_collect(child);
+    assert_eq!(fin["ticks"], n);
+    assert_eq!(fin["frames_crc"], 1);
+    assert_eq!(fin["frames_received"], n);
+    assert_eq!(fin["publish_errors"], 0);
+    let alive = Arc::clone(&p.alive);
+    wait_for("the token's withdrawal", Duration::from_secs(10), || {
+        alive.lock().unwrap().last() == Some(&false)
+    });
+}
+
+#[test]
+fn deadline_schedule_ticks_on_its_own_and_goes_stale_without_frames() {
+    let vessel = 0;
+    let p = peer(vessel);
+    let child = spawn(&p, vessel, &["--schedule", "deadline", "--tick-ms", "500"]);
+    let alive = Arc::clone(&p.alive);
+    wait_for("the liveliness token", Duration::from_secs(30), || {
+        alive.lock().unwrap().last() == Some(&true)
+    });
+    let publisher = p
+        .session
+        .declare_publisher(keys::key(vessel, Topic::Sensors))
+        .wait()
+        .unwrap();
+    // Frames for 3 s at 4 Hz (faster than the tick: only the latest is used).
+    let t0 = Instant::now();
+    let mut seq = 0;
+    while t0.elapsed() < Duration::from_secs(3) {
+        seq += 1;
+        publisher.put(frame(vessel, seq)).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(250));
+    }
+    // Then silence: the autopilot keeps ticking and goes stale.
+    std::thread::sleep(Duration::from_millis(2500));
+    let fin = sigterm_and_collect(child);
+    let cmds = p.cmds.lock().unwrap().clone();
+    let ticks = fin["ticks"].as_u64().unwrap();
+    assert!(ticks >= 9, "{fin}");
+    assert!(
+        cmds.len() as u64 >= ticks - 1,
+        "{} commands, {ticks} ticks",
+        cmds.len()
+    );
+    assert!(
+        cmds.iter()
+            .any(|c| c.mode == Mode::Autonomous || c.mode == Mode::ShieldOverride)
+    );
+    let last = cmds.last().unwrap();
+    assert_eq!(last.mode, Mode::Failsafe, "stale after the frames stopped");
+    assert_eq!(fin["stale_events"], 1, "{fin}");
+    assert_eq!(fin["overruns"], 0, "{fin}");
+    // Deadlines are absolute: tick k is stamped near k * 500 ms of the autopilot clock.
+    for w in cmds.windows(2) {
+        let dt = w[1].stamp_ns - w[0].stamp_ns;
+        assert!(
+            (300_000_000..700_000_000).contains(&dt),
+            "ticks {} ms apart",
+            dt / 1_000_000
+        );
+    }
+}
+
+#[test]
+fn check_refuses_a_bad_policy_and_bench_reports_zero_allocations() {
+    let out = Process::new(BIN)
+        .args(["check", "--policy"])
+        .arg(policy())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["ok"], true);
+    let bad = std::env::temp_dir().join(format!("pp-bad-{}.safetensors", std::process::id()));
+    let mut bytes = std::fs::read(policy()).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    std::fs::write(&bad, &bytes).unwrap();
+    let out = Process::new(BIN)
+        .args(["check", "--policy"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("refused"), "{err}");
+    let out = Process::new(BIN)
+        .args(["run", "--vessel", "0", "--policy"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(
+        !out.status.success(),
+        "run refuses to start on a bad policy"
+    );
+    let _ = std::fs::remove_file(&bad);
+    let out = Process::new(BIN)
+        .args(["bench", "--ticks", "3000", "--json", "--policy"])
+        .arg(policy())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["allocations"], 0, "{v}");
+    for k in ["p50_us", "p99_us", "p999_us", "max_us"] {
+        assert!(v[k].as_f64().unwrap() > 0.0, "{k}: {v}");
+    }
+}

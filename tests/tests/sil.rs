@@ -1,0 +1,188 @@
+//! Software-in-the-loop end to end: the simulator node in lockstep on stage 3 (Rotterdam,
+//! 4 USVs) against four real `portpilot-onboard` processes over loopback zenoh, recorded
+//! to MCAP. Its metrics must equal `portpilot-trainer eval --onboard` (the same
+//! autopilot in process, the same episodes) exactly; the recording must replay
+//! byte-identically and pass the independent PyPI `mcap` reader with the expected
+//! channels, schemas and message counts.
+//!
+//! Needs the `portpilot-onboard` binary built next to this test's executable, as
+//! `cargo test --workspace` does.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use portpilot_hil::faults::FaultPlan;
+use portpilot_hil::recording::SilRecorder;
+use portpilot_hil::replay::replay;
+use portpilot_hil::sil::{self, Fleet};
+use portpilot_hil::simnode::{Clock, NodeConfig, Observer, WorldSource};
+use portpilot_sim::world::WorldConfig;
+use portpilot_trainer::eval::{OnboardPilot, Source, evaluate_pilot};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn onboard_bin() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap().parent().unwrap();
+    let bin = dir.join("portpilot-onboard");
+    assert!(
+        bin.exists(),
+        "{} is missing: build it with `cargo build -p portpilot-onboard` (cargo test --workspace does)",
+        bin.display()
+    );
+    bin
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("portpilot-sil-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn stage3() -> (&'static portpilot_sim::stage::Stage, WorldSource) {
+    let st = portpilot_sim::stage::by_name("3").unwrap();
+    let map = Arc::new(portpilot_sim::map::builtin(&st.map).unwrap());
+    (st, WorldSource::Stage(st, map))
+}
+
+fn fleet(policy: &Path) -> Fleet {
+    Fleet {
+        onboard: onboard_bin(),
+        policy: policy.to_path_buf(),
+        schedule: "frame".into(),
+        no_shield: false,
+        extra_args: vec![],
+        start_timeout: Duration::from_secs(60),
+    }
+}
+
+#[test]
+fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
+    let policy = root().join("policies/default.safetensors");
+    let (st, src) = stage3();
+    assert_eq!(st.usvs, 4);
+    let episodes = 8;
+    let seed = 11;
+    let cfg = NodeConfig {
+        source: src,
+        episodes,
+        seed,
+        world: WorldConfig::default(),
+        clock: Clock::Lockstep {
+            timeout: Duration::from_secs(10),
+        },
+        faults: FaultPlan::default(),
+        max_ticks: None,
+    };
+    let path = tmp("lockstep.mcap");
+    let mut rec = SilRecorder::create(&path, &cfg).unwrap();
+    let report = sil::run(
+        &cfg,
+        &fleet(&policy),
+        None,
+        Some(&mut rec as &mut dyn Observer),
+    )
+    .unwrap();
+    let written = rec.finish().unwrap();
+    assert!(report.crashed.is_empty(), "crashed: {:?}", report.crashed);
+    assert_eq!(report.run.lockstep_timeouts, 0, "every frame was answered");
+    assert_eq!(report.run.refused_commands, 0);
+    assert_eq!(report.run.non_finite_commands, 0);
+
+    // The same autopilot in process, the same episodes: the same metrics, exactly.
+    let bytes = std::fs::read(&policy).unwrap();
+    let (reference, ref_eps) = evaluate_pilot(
+        |n| OnboardPilot::new(&bytes, n, 4, true),
+        &Source::Stage(st),
+        episodes,
+        seed,
+        2,
+        &WorldConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(report.run.episodes.len(), ref_eps.len());
+    assert_eq!(report.run.summary, reference);
+    assert_eq!(report.run.episodes, ref_eps);
+    assert!(reference.episodes >= 8);
+
+    // Every autopilot ran clean: one tick per frame, no failsafe.
+    for (v, a) in report.autopilots.iter().enumerate() {
+        assert_eq!(a["frames_crc"], 0, "vessel {v}: {a}");
+        assert_eq!(a["failsafe_ticks"], 0, "vessel {v}: {a}");
+        assert_eq!(a["frames_missed"], 0, "vessel {v}: {a}");
+        assert_eq!(a["ticks"], a["frames_ok"], "vessel {v}: {a}");
+    }
+
+    // record(A) == replay(A).
+    let r = replay(&path, &policy, true).unwrap();
+    assert!(r.complete);
+    assert_eq!(r.vessels, 4);
+    assert!(r.commands > 1000, "{r:?}");
+    assert_eq!(r.mismatches, 0, "{r:?}");
+
+    // The independent reader: channels, schemas, counts.
+    let script = root().join("hil/tests/read_mcap.py");
+    let have = std::process::Command::new("python3")
+        .args(["-c", "import mcap"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !have {
+        assert!(
+            std::env::var_os("PORTPILOT_REQUIRE_PYTHON_MCAP").is_none(),
+            "python3 with the PyPI mcap package is required here"
+        );
+        eprintln!("skipped the PyPI mcap check: pip install mcap==1.*");
+        return;
+    }
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "read_mcap.py failed: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let channels = v["channels"].as_array().unwrap();
+    let count = |topic: &str| {
+        channels
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .map_or(0, |c| c["count"].as_u64().unwrap())
+    };
+    for vessel in 0..4 {
+        let s = format!("portpilot/{vessel}/sensors");
+        let c = format!("portpilot/{vessel}/cmd");
+        assert_eq!(count(&s), written.count(&s), "{s}");
+        assert_eq!(count(&c), written.count(&c), "{c}");
+        assert_eq!(count(&s), count(&c), "one command per frame in lockstep");
+        assert!(count(&s) > 100);
+        let radar = channels.iter().find(|ch| {
+            ch["schema_name"] == "foxglove.LaserScan"
+                && ch["topic"]
+                    .as_str()
+                    .is_some_and(|t| t.contains(&format!("vessel_{vessel}")))
+        });
+        assert!(radar.is_some(), "vessel {vessel} has a LaserScan channel");
+    }
+    for schema in [
+        "foxglove.SceneUpdate",
+        "foxglove.FrameTransform",
+        "foxglove.LocationFix",
+        "foxglove.LaserScan",
+        "foxglove.Log",
+    ] {
+        assert!(
+            channels.iter().any(|c| c["schema_name"] == schema),
+            "no {schema} channel"
+        );
+    }
+    assert_eq!(v["errors"].as_array().map_or(0, Vec::len), 0, "{v}");
+    let _ = std::fs::remove_file(&path);
+}

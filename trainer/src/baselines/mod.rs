@@ -1,0 +1,768 @@
+//! The off-policy baselines the paper compares against: SAC ([`sac`]) and DDPG
+//! ([`ddpg`]) with feed-forward MLPs ([`mlp`]) and a replay buffer ([`replay`]), on the
+//! same batch simulator, observation, action space and reward as the recurrent PPO.
+//!
+//! Architecture invariant: the baselines see exactly what the proposed method sees —
+//! `portpilot_sim::batch::Batch` observations built by `portpilot_protocol::observe`,
+//! normalised actions in `[-1, 1]^2` scaled only by `ActionSpec`, and the simulator's
+//! reward. Nothing here builds an observation or shapes a reward.
+//!
+//! # Capacity
+//!
+//! The proposed network (encoder 98 -> 128, LSTM 128, two linear layers of 128, Gaussian
+//! head and value head, one shared trunk) has 177 669 parameters: encoder 12 672,
+//! LSTM 131 584, fc1 16 512, fc2 16 512, actor mean 258, log-std 2, critic 129.
+//! The baselines' defaults use three hidden layers of 128 (ReLU) per network:
+//!
+//! | network | shape | parameters |
+//! |---|---|---|
+//! | SAC actor | 98 -> 128 -> 128 -> 128 -> 4 (mean, log-std) | 46 212 |
+//! | SAC critic (x2, + 2 targets) | 100 -> 128 -> 128 -> 128 -> 1 | 46 081 each |
+//! | DDPG actor (+ target) | 98 -> 128 -> 128 -> 128 -> 2 | 45 954 |
+//! | DDPG critic (+ target) | 100 -> 128 -> 128 -> 128 -> 1 | 46 081 |
+//!
+//! So the policy path of each baseline (46 k) matches the proposed method's
+//! feed-forward part (encoder + fc1 + fc2 + heads, 46 085) and lacks the LSTM's 131 k;
+//! trainable totals are 138 374 (SAC) and 92 035 (DDPG). `sac::SacConfig::param_counts`
+//! and `ddpg::DdpgConfig::param_counts` compute them for any configuration.
+//!
+//! # Terminal states and timeouts
+//!
+//! The batch reports `done` for every end of a USV's episode. A timeout is a truncation:
+//! the state is not terminal and its target bootstraps, `y = r + gamma Q(s', a')`; a
+//! success, collision, grounding or departure from navigable water is terminal,
+//! `y = r`. The outcome is read from the episode summaries the batch hands out in the
+//! same step (`Batch::drain_finished`; a world's USVs share one timeout, so a timed-out
+//! USV's summary always arrives in the step it timed out). The batch has already reset
+//! the world by then, so the true last observation is gone: a timed-out transition
+//! bootstraps from the observation before its last step (one 0.5 s tick earlier), an
+//! approximation that is exact in the limit of slowly varying values.
+
+pub mod ddpg;
+pub mod mlp;
+pub mod replay;
+pub mod sac;
+
+use mlp::{Mlp, MlpCache};
+use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM};
+use portpilot_sim::batch::{Batch, episode_seed};
+use portpilot_sim::map::Map;
+use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
+use portpilot_sim::stage::Stage;
+use portpilot_sim::world::{Outcome, WorldConfig};
+use rand::{Rng, RngExt};
+use replay::Replay;
+use std::collections::{HashMap, VecDeque};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Salt of the baselines' training worlds' seed stream.
+const SALT_TRAIN: u64 = 0x0FF0_0000_0000_0002;
+/// Salt of the baselines' evaluation worlds' seed stream (never drawn from in training).
+const SALT_EVAL: u64 = 0x0FF0_0000_0000_0001;
+
+/// Why a baseline run could not start.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BaselineError {
+    /// A stage name that is not a built-in stage.
+    UnknownStage(String),
+    /// A stage's map failed to load (the map error's text).
+    Map(String),
+    /// An unusable hyperparameter (which, and why).
+    Config(String),
+}
+
+impl core::fmt::Display for BaselineError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::UnknownStage(s) => write!(f, "unknown stage `{s}`"),
+            Self::Map(e) => write!(f, "map: {e}"),
+            Self::Config(e) => write!(f, "bad baseline configuration: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for BaselineError {}
+
+/// One logged interval of a baseline run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct MetricsRow {
+    /// Agent (USV decision) steps so far.
+    pub steps: u64,
+    /// Gradient steps so far.
+    pub grad_steps: u64,
+    /// USV-episodes finished so far.
+    pub episodes: u64,
+    /// Of those, episodes that timed out (their last transition bootstraps).
+    pub timeouts: u64,
+    /// Index of the current stage in the run's stage list.
+    pub stage: usize,
+    /// Success rate over the last 100 finished episodes (0 before any).
+    pub success_rate: f64,
+    /// Collision (vessel, grounding, left water) rate over the last 100 episodes.
+    pub collision_rate: f64,
+    /// Mean undiscounted return of the last 100 episodes.
+    pub mean_episode_reward: f64,
+    /// Mean critic loss (MSE to the TD target; SAC: mean over both critics) of the
+    /// interval's gradient steps.
+    pub critic_loss: f64,
+    /// Mean actor loss of the interval's actor updates.
+    pub actor_loss: f64,
+    /// Entropy temperature at the end of the interval (DDPG: 0).
+    pub alpha: f64,
+    /// Mean `Q(s, a)` on the interval's replay minibatches.
+    pub q_mean: f64,
+    /// Agent steps per wall-clock second over the interval (collection and updates).
+    pub steps_per_sec: f64,
+    /// Gradient steps per wall-clock second over the interval.
+    pub grad_steps_per_sec: f64,
+    /// Seconds spent stepping the simulator and choosing actions so far.
+    pub env_seconds: f64,
+    /// Seconds spent in gradient steps so far.
+    pub update_seconds: f64,
+}
+
+impl MetricsRow {
+    /// The CSV header of [`MetricsRow::to_csv`].
+    pub const CSV_HEADER: &'static str = "steps,grad_steps,episodes,timeouts,stage,success_rate,\
+        collision_rate,mean_episode_reward,critic_loss,actor_loss,alpha,q_mean,\
+        steps_per_sec,grad_steps_per_sec,env_seconds,update_seconds";
+
+    /// The row as one CSV line (no newline), fields in [`MetricsRow::CSV_HEADER`] order.
+    pub fn to_csv(&self) -> String {
+        format!(
+            "{},{},{},{},{},{:.4},{:.4},{:.6},{:.6e},{:.6e},{:.6e},{:.6e},{:.1},{:.1},{:.3},{:.3}",
+            self.steps,
+            self.grad_steps,
+            self.episodes,
+            self.timeouts,
+            self.stage,
+            self.success_rate,
+            self.collision_rate,
+            self.mean_episode_reward,
+            self.critic_loss,
+            self.actor_loss,
+            self.alpha,
+            self.q_mean,
+            self.steps_per_sec,
+            self.grad_steps_per_sec,
+            self.env_seconds,
+            self.update_seconds
+        )
+    }
+
+    /// The row with its wall-clock fields zeroed: what a seeded run must reproduce.
+    pub fn without_timing(&self) -> Self {
+        Self {
+            steps_per_sec: 0.0,
+            grad_steps_per_sec: 0.0,
+            env_seconds: 0.0,
+            update_seconds: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
+/// Rows as a CSV document (header and one line per row).
+pub fn to_csv(rows: &[MetricsRow]) -> String {
+    let mut s = String::from(MetricsRow::CSV_HEADER);
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.to_csv());
+        s.push('\n');
+    }
+    s
+}
+
+/// Anything that maps a batch of observations to normalised actions.
+pub trait BatchPilot {
+    /// Writes `out_actions [n_agents, ACTION_DIM]` for `obs [n_agents, OBS_DIM]`.
+    fn act(&mut self, obs: &[f32], n_agents: usize, out_actions: &mut [f32]);
+}
+
+/// What the actor's output means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActorHead {
+    /// `A` outputs, the action is their `tanh` (DDPG).
+    Deterministic,
+    /// `2A` outputs, mean then log-std pre-activations; the deterministic action is
+    /// `tanh(mean)` (SAC).
+    SquashedGaussian,
+}
+
+/// A trained baseline policy, acting deterministically.
+#[derive(Debug, Clone)]
+pub struct TrainedActor {
+    /// The actor network.
+    net: Mlp,
+    /// Its output layout.
+    head: ActorHead,
+    /// Forward buffers.
+    cache: MlpCache,
+}
+
+impl TrainedActor {
+    /// Wraps an actor network whose outputs follow `head`.
+    ///
+    /// # Panics
+    ///
+    /// If the network's widths do not match the observation, or its output width the head.
+    pub fn new(net: Mlp, head: ActorHead) -> Self {
+        let want = match head {
+            ActorHead::Deterministic => ACTION_DIM,
+            ActorHead::SquashedGaussian => 2 * ACTION_DIM,
+        };
+        assert_eq!(
+            net.input_dim(),
+            OBS_DIM,
+            "actor input is not the observation"
+        );
+        assert_eq!(
+            net.output_dim(),
+            want,
+            "actor output does not match its head"
+        );
+        let cache = net.cache(64);
+        Self { net, head, cache }
+    }
+
+    /// The actor network.
+    pub fn net(&self) -> &Mlp {
+        &self.net
+    }
+
+    /// The output layout.
+    pub fn head(&self) -> ActorHead {
+        self.head
+    }
+
+    /// Deterministic actions `out_actions [n_agents, ACTION_DIM]` in `[-1, 1]` for
+    /// `obs [n_agents, OBS_DIM]`.
+    pub fn act(&mut self, obs: &[f32], n_agents: usize, out_actions: &mut [f32]) {
+        let y = self.net.forward(obs, n_agents, &mut self.cache);
+        let w = self.net.output_dim();
+        for (row, out) in y
+            .chunks_exact(w)
+            .zip(out_actions.chunks_exact_mut(ACTION_DIM))
+        {
+            for (o, &m) in out.iter_mut().zip(&row[..ACTION_DIM]) {
+                *o = m.tanh();
+            }
+        }
+    }
+}
+
+impl BatchPilot for TrainedActor {
+    fn act(&mut self, obs: &[f32], n_agents: usize, out_actions: &mut [f32]) {
+        TrainedActor::act(self, obs, n_agents, out_actions);
+    }
+}
+
+/// Uniform random actions in `[-1, 1]^2` (the random-policy reference).
+#[derive(Debug, Clone)]
+pub struct RandomPilot {
+    /// The generator.
+    rng: rand_pcg::Pcg64,
+}
+
+impl RandomPilot {
+    /// A random pilot seeded with `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self {
+            rng: rand::SeedableRng::seed_from_u64(seed),
+        }
+    }
+}
+
+impl BatchPilot for RandomPilot {
+    fn act(&mut self, _obs: &[f32], n_agents: usize, out_actions: &mut [f32]) {
+        for a in out_actions[..n_agents * ACTION_DIM].iter_mut() {
+            *a = self.rng.random_range(-1.0f32..=1.0);
+        }
+    }
+}
+
+/// Runs `pilot` on `n_envs` worlds of `stage` for `quota` world-episodes each (seeded
+/// from `seed` on a stream training never uses), and summarises every USV-episode.
+///
+/// # Errors
+///
+/// If the stage's map does not load.
+pub fn evaluate(
+    pilot: &mut dyn BatchPilot,
+    stage: &Stage,
+    world: &WorldConfig,
+    n_envs: usize,
+    quota: u64,
+    threads: usize,
+    seed: u64,
+) -> Result<Summary, BaselineError> {
+    let map = Arc::new(
+        portpilot_sim::map::builtin(&stage.map).map_err(|e| BaselineError::Map(e.to_string()))?,
+    );
+    let n_envs = n_envs.max(1);
+    let base = episode_seed(seed ^ SALT_EVAL, 0, 0);
+    let mut batch = Batch::new(
+        stage,
+        map,
+        world,
+        ActionSpec::default(),
+        n_envs,
+        threads,
+        base,
+    );
+    let n = batch.n_agents();
+    let mut actions = vec![0.0f32; n * ACTION_DIM];
+    let mut finished = Vec::new();
+    let mut kept: Vec<UsvEpisode> = Vec::new();
+    let mut closed = vec![0u64; n_envs];
+    while closed.iter().any(|&c| c < quota) {
+        pilot.act(&batch.obs[..n * OBS_DIM], n, &mut actions);
+        batch.step(&actions);
+        batch.drain_finished(&mut finished);
+        for e in finished.drain(..) {
+            if e.episode < quota {
+                kept.push(e);
+            }
+            if let Some(c) = closed.get_mut(e.env) {
+                *c = (*c).max(e.episode + 1);
+            }
+        }
+    }
+    kept.sort_by_key(|e| (e.env, e.episode));
+    let mut tally = Tally::default();
+    for e in &kept {
+        tally.add(e);
+    }
+    Ok(tally.summary())
+}
+
+/// What the run loop needs from the shared part of an algorithm's configuration.
+#[derive(Debug, Clone)]
+pub(crate) struct RunSettings {
+    pub seed: u64,
+    pub total_steps: u64,
+    pub stages: Vec<String>,
+    pub advance_success: f64,
+    pub advance_window: usize,
+    pub n_envs: usize,
+    pub threads: usize,
+    pub buffer_size: usize,
+    pub batch_size: usize,
+    pub learning_starts: u64,
+    pub gradient_steps: usize,
+    pub log_every: u64,
+    pub world: WorldConfig,
+}
+
+impl RunSettings {
+    fn check(&self) -> Result<(), BaselineError> {
+        let bad = |s: &str| Err(BaselineError::Config(s.to_string()));
+        if self.n_envs == 0 || self.threads == 0 {
+            return bad("n_envs and threads must be at least 1");
+        }
+        if self.batch_size == 0 || self.buffer_size < self.batch_size {
+            return bad("batch_size must be positive and buffer_size at least batch_size");
+        }
+        if self.stages.is_empty() {
+            return bad("no stage to train on");
+        }
+        if self.log_every == 0 {
+            return bad("log_every must be positive");
+        }
+        if self.advance_window == 0 {
+            return bad("advance_window must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// What one gradient step reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    /// Critic loss (MSE to the TD target; SAC: mean over both critics).
+    pub critic_loss: f64,
+    /// Actor loss, when the step updated the actor.
+    pub actor_loss: Option<f64>,
+    /// Mean `Q(s, a)` of the minibatch (SAC: the first critic).
+    pub q_mean: f64,
+}
+
+/// An off-policy learner driven by [`train`].
+pub(crate) trait OffPolicy {
+    /// Exploration actions for `obs [n, OBS_DIM]` (`first[a]`: slot `a` starts an episode).
+    fn explore(&mut self, obs: &[f32], first: &[bool], n: usize, out: &mut [f32]);
+    /// One gradient step on a minibatch drawn from `replay`.
+    fn update(&mut self, replay: &Replay) -> UpdateStats;
+    /// The current temperature (0 when the method has none).
+    fn alpha(&self) -> f64;
+}
+
+/// The batch simulator with the bookkeeping off-policy learning needs: transitions into
+/// the replay buffer, terminal-vs-timeout flags, episode windows, curriculum advance.
+struct Collector {
+    stages: Vec<&'static Stage>,
+    stage: usize,
+    maps: HashMap<String, Arc<Map>>,
+    settings: RunSettings,
+    batch: Batch,
+    /// `s [agents, OBS_DIM]` before the latest step.
+    obs_before: Vec<f32>,
+    /// Return of each slot's running episode, `[agents]`.
+    ep_return: Vec<f64>,
+    /// Whether the slot's USV timed out in the latest step, `[agents]`.
+    timed_out: Vec<bool>,
+    finished: Vec<UsvEpisode>,
+    /// Outcomes (success, collision) of the last 100 episodes.
+    outcomes: VecDeque<(bool, bool)>,
+    /// Returns of the last 100 episodes.
+    returns: VecDeque<f64>,
+    /// Successes in the current stage's advancement window.
+    stage_window: VecDeque<bool>,
+    episodes: u64,
+    /// Episodes that ended in a timeout (bootstrapped), over the run.
+    timeouts: u64,
+}
+
+impl Collector {
+    fn new(settings: RunSettings) -> Result<Self, BaselineError> {
+        let stages = settings
+            .stages
+            .iter()
+            .map(|s| {
+                portpilot_sim::stage::by_name(s)
+                    .ok_or_else(|| BaselineError::UnknownStage(s.clone()))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut maps = HashMap::new();
+        let batch = Self::make_batch(&settings, &mut maps, stages[0], 0)?;
+        let n = batch.n_agents();
+        Ok(Self {
+            stages,
+            stage: 0,
+            maps,
+            obs_before: vec![0.0; n * OBS_DIM],
+            ep_return: vec![0.0; n],
+            timed_out: vec![false; n],
+            finished: Vec::with_capacity(n * 8),
+            outcomes: VecDeque::with_capacity(101),
+            returns: VecDeque::with_capacity(101),
+            stage_window: VecDeque::with_capacity(settings.advance_window + 1),
+            episodes: 0,
+            timeouts: 0,
+            batch,
+            settings,
+        })
+    }
+
+    fn make_batch(
+        s: &RunSettings,
+        maps: &mut HashMap<String, Arc<Map>>,
+        stage: &'static Stage,
+        index: usize,
+    ) -> Result<Batch, BaselineError> {
+        let map = match maps.get(&stage.map) {
+            Some(m) => Arc::clone(m),
+            None => {
+                let m = Arc::new(
+                    portpilot_sim::map::builtin(&stage.map)
+                        .map_err(|e| BaselineError::Map(e.to_string()))?,
+                );
+                maps.insert(stage.map.clone(), Arc::clone(&m));
+                m
+            }
+        };
+        let seed = episode_seed(s.seed ^ SALT_TRAIN, index as u64, 0);
+        Ok(Batch::new(
+            stage,
+            map,
+            &s.world,
+            ActionSpec::default(),
+            s.n_envs,
+            s.threads,
+            seed,
+        ))
+    }
+
+    fn n_agents(&self) -> usize {
+        self.batch.n_agents()
+    }
+
+    /// Steps the worlds with `actions`, stores every real transition in `replay`, and
+    /// returns how many it stored.
+    fn step(&mut self, actions: &[f32], replay: &mut Replay) -> u64 {
+        let n = self.n_agents();
+        self.obs_before
+            .copy_from_slice(&self.batch.obs[..n * OBS_DIM]);
+        self.batch.step(actions);
+        self.timed_out.fill(false);
+        self.batch.drain_finished(&mut self.finished);
+        let usvs = self.batch.usvs_per_env;
+        // A world's summaries arrive together, in USV order.
+        let mut seen_env = usize::MAX;
+        let mut i = 0;
+        for e in &self.finished {
+            if e.env != seen_env {
+                seen_env = e.env;
+                i = 0;
+            }
+            let slot = e.env * usvs + i;
+            i += 1;
+            if e.outcome == Outcome::Timeout {
+                self.timeouts += 1;
+                if let Some(t) = self.timed_out.get_mut(slot) {
+                    *t = true;
+                }
+            }
+            push_window(
+                &mut self.outcomes,
+                (e.outcome == Outcome::Success, e.outcome.is_collision()),
+                100,
+            );
+            push_window(
+                &mut self.stage_window,
+                e.outcome == Outcome::Success,
+                self.settings.advance_window,
+            );
+            self.episodes += 1;
+        }
+        self.finished.clear();
+        let mut stored = 0;
+        for a in 0..n {
+            if !self.batch.valid[a] {
+                continue;
+            }
+            let r = self.batch.rewards[a];
+            let s = &self.obs_before[a * OBS_DIM..(a + 1) * OBS_DIM];
+            let act = &actions[a * ACTION_DIM..(a + 1) * ACTION_DIM];
+            let done = self.batch.done[a];
+            let timeout = done && self.timed_out[a];
+            let next = if done {
+                s
+            } else {
+                &self.batch.obs[a * OBS_DIM..(a + 1) * OBS_DIM]
+            };
+            replay.push(s, act, r, next, done && !timeout);
+            stored += 1;
+            self.ep_return[a] += f64::from(r);
+            if done {
+                push_window(&mut self.returns, self.ep_return[a], 100);
+                self.ep_return[a] = 0.0;
+            }
+        }
+        stored
+    }
+
+    /// Moves to the next stage when the current one's window is full and its success
+    /// rate reaches the threshold; returns whether it did.
+    fn maybe_advance(&mut self) -> Result<bool, BaselineError> {
+        let w = &self.stage_window;
+        if self.stage + 1 >= self.stages.len() || w.len() < self.settings.advance_window {
+            return Ok(false);
+        }
+        let rate = w.iter().filter(|&&s| s).count() as f64 / w.len() as f64;
+        if rate < self.settings.advance_success {
+            return Ok(false);
+        }
+        self.stage += 1;
+        self.batch = Self::make_batch(
+            &self.settings,
+            &mut self.maps,
+            self.stages[self.stage],
+            self.stage,
+        )?;
+        let n = self.batch.n_agents();
+        self.obs_before = vec![0.0; n * OBS_DIM];
+        self.ep_return = vec![0.0; n];
+        self.timed_out = vec![false; n];
+        self.stage_window.clear();
+        Ok(true)
+    }
+
+    fn success_rate(&self) -> f64 {
+        rate(self.outcomes.iter().map(|o| o.0))
+    }
+
+    fn collision_rate(&self) -> f64 {
+        rate(self.outcomes.iter().map(|o| o.1))
+    }
+
+    fn mean_return(&self) -> f64 {
+        if self.returns.is_empty() {
+            0.0
+        } else {
+            self.returns.iter().sum::<f64>() / self.returns.len() as f64
+        }
+    }
+}
+
+fn push_window<T>(w: &mut VecDeque<T>, v: T, cap: usize) {
+    if w.len() == cap {
+        w.pop_front();
+    }
+    w.push_back(v);
+}
+
+fn rate(it: impl ExactSizeIterator<Item = bool>) -> f64 {
+    let n = it.len();
+    if n == 0 {
+        return 0.0;
+    }
+    it.filter(|&b| b).count() as f64 / n as f64
+}
+
+/// Uniform random actions in `[-1, 1]` (the warm-up before `learning_starts`).
+pub(crate) fn uniform_actions<R: Rng + ?Sized>(rng: &mut R, out: &mut [f32]) {
+    for a in out.iter_mut() {
+        *a = rng.random_range(-1.0f32..=1.0);
+    }
+}
+
+/// The shared training loop: warm-up with uniform actions, then explore with the
+/// learner's policy and take `gradient_steps` gradient steps per batch step; log every
+/// `log_every` agent steps.
+pub(crate) fn train(
+    settings: RunSettings,
+    learner: &mut dyn OffPolicy,
+    warmup_rng: &mut rand_pcg::Pcg64,
+) -> Result<Vec<MetricsRow>, BaselineError> {
+    settings.check()?;
+    let mut env = Collector::new(settings.clone())?;
+    let mut replay = Replay::new(settings.buffer_size, OBS_DIM, ACTION_DIM);
+    let mut actions = vec![0.0f32; env.n_agents() * ACTION_DIM];
+    let mut rows = Vec::new();
+    let (mut steps, mut grad_steps) = (0u64, 0u64);
+    let mut next_log = settings.log_every;
+    let (mut env_s, mut upd_s) = (0.0f64, 0.0f64);
+    // Interval accumulators.
+    let (mut c_sum, mut a_sum, mut q_sum) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut c_n, mut a_n) = (0u64, 0u64);
+    let (mut t_last, mut steps_last, mut grads_last) = (Instant::now(), 0u64, 0u64);
+    while steps < settings.total_steps {
+        let t0 = Instant::now();
+        let n = env.n_agents();
+        if actions.len() != n * ACTION_DIM {
+            actions = vec![0.0; n * ACTION_DIM];
+        }
+        if steps < settings.learning_starts {
+            uniform_actions(warmup_rng, &mut actions);
+        } else {
+            learner.explore(
+                &env.batch.obs[..n * OBS_DIM],
+                &env.batch.first,
+                n,
+                &mut actions,
+            );
+        }
+        steps += env.step(&actions, &mut replay);
+        let t1 = Instant::now();
+        env_s += (t1 - t0).as_secs_f64();
+        if steps >= settings.learning_starts && replay.len() >= settings.batch_size {
+            for _ in 0..settings.gradient_steps {
+                let st = learner.update(&replay);
+                grad_steps += 1;
+                c_sum += st.critic_loss;
+                q_sum += st.q_mean;
+                c_n += 1;
+                if let Some(a) = st.actor_loss {
+                    a_sum += a;
+                    a_n += 1;
+                }
+            }
+            upd_s += t1.elapsed().as_secs_f64();
+        }
+        env.maybe_advance()?;
+        if steps >= next_log || steps >= settings.total_steps {
+            while next_log <= steps {
+                next_log += settings.log_every;
+            }
+            let dt = t_last.elapsed().as_secs_f64().max(1e-9);
+            let mean = |s: f64, k: u64| if k == 0 { 0.0 } else { s / k as f64 };
+            rows.push(MetricsRow {
+                steps,
+                grad_steps,
+                episodes: env.episodes,
+                timeouts: env.timeouts,
+                stage: env.stage,
+                success_rate: env.success_rate(),
+                collision_rate: env.collision_rate(),
+                mean_episode_reward: env.mean_return(),
+                critic_loss: mean(c_sum, c_n),
+                actor_loss: mean(a_sum, a_n),
+                alpha: learner.alpha(),
+                q_mean: mean(q_sum, c_n),
+                steps_per_sec: (steps - steps_last) as f64 / dt,
+                grad_steps_per_sec: (grad_steps - grads_last) as f64 / dt,
+                env_seconds: env_s,
+                update_seconds: upd_s,
+            });
+            (c_sum, a_sum, q_sum, c_n, a_n) = (0.0, 0.0, 0.0, 0, 0);
+            (t_last, steps_last, grads_last) = (Instant::now(), steps, grad_steps);
+        }
+    }
+    Ok(rows)
+}
+
+/// Writes `[obs_r, act_r]` rows into a critic's input `x [rows, O + A]`.
+pub(crate) fn fill_state_action(x: &mut [f32], obs: &[f32], act: &[f32], rows: usize) {
+    let w = OBS_DIM + ACTION_DIM;
+    for r in 0..rows {
+        let row = &mut x[r * w..(r + 1) * w];
+        row[..OBS_DIM].copy_from_slice(&obs[r * OBS_DIM..(r + 1) * OBS_DIM]);
+        row[OBS_DIM..].copy_from_slice(&act[r * ACTION_DIM..(r + 1) * ACTION_DIM]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Random driving on stage 1a with a short timeout: every episode end is stored
+    /// once, timeouts as non-terminal transitions that bootstrap from the observation
+    /// before the last step, every other outcome as terminal.
+    #[test]
+    fn timeouts_bootstrap_and_other_episode_ends_are_terminal() {
+        let settings = RunSettings {
+            seed: 3,
+            total_steps: 0,
+            stages: vec!["1a".into()],
+            advance_success: 0.8,
+            advance_window: 100,
+            n_envs: 8,
+            threads: 2,
+            buffer_size: 20_000,
+            batch_size: 1,
+            learning_starts: 0,
+            gradient_steps: 1,
+            log_every: 1,
+            world: WorldConfig::default(),
+        };
+        let mut env = Collector::new(settings).unwrap();
+        let mut replay = Replay::new(20_000, OBS_DIM, ACTION_DIM);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(1);
+        let mut actions = vec![0.0f32; env.n_agents() * ACTION_DIM];
+        let mut stored = 0;
+        while stored < 18_000 {
+            uniform_actions(&mut rng, &mut actions);
+            stored += env.step(&actions, &mut replay);
+        }
+        let (mut terminal, mut stand_in) = (0u64, 0u64);
+        for k in 0..replay.len() {
+            let (s, _, _, s2, term) = replay.get(k);
+            if term {
+                terminal += 1;
+            } else if s == s2 {
+                stand_in += 1;
+            }
+        }
+        assert!(env.timeouts > 0, "no timeout in {} episodes", env.episodes);
+        assert!(
+            terminal > 0,
+            "no terminal outcome in {} episodes",
+            env.episodes
+        );
+        assert_eq!(terminal + env.timeouts, env.episodes);
+        assert_eq!(stand_in, env.timeouts);
+    }
+}

@@ -186,3 +186,92 @@ fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
     assert_eq!(v["errors"].as_array().map_or(0, Vec::len), 0, "{v}");
     let _ = std::fs::remove_file(&path);
 }
+
+#[test]
+fn injected_faults_are_survived_or_counted_by_the_onboard_exactly() {
+    let policy = root().join("policies/default.safetensors");
+    let (_, src) = stage3();
+    // One kind of fault per vessel, so each autopilot's counters can be checked against
+    // the injector's counts.
+    let plan = FaultPlan::from_toml(
+        r#"
+seed = 4
+[[fault]]
+kind = "reorder"
+window = [40, 41]
+vessels = [0]
+[[fault]]
+kind = "duplicate"
+rate = 0.03
+vessels = [0]
+[[fault]]
+kind = "freeze"
+window = [60, 64]
+vessels = [1]
+[[fault]]
+kind = "corrupt"
+rate = 0.03
+vessels = [1]
+[[fault]]
+kind = "drop"
+rate = 0.03
+vessels = [2]
+[[partition]]
+vessel = 3
+from_tick = 30
+ticks = 8
+"#,
+    )
+    .unwrap();
+    let cfg = NodeConfig {
+        source: src,
+        episodes: 4,
+        seed: 5,
+        world: WorldConfig::default(),
+        clock: Clock::Lockstep {
+            timeout: Duration::from_secs(10),
+        },
+        faults: plan,
+        max_ticks: None,
+    };
+    let report = sil::run(&cfg, &fleet(&policy), None, None).unwrap();
+    let inj = report.run.injected;
+    assert!(report.crashed.is_empty(), "crashed: {:?}", report.crashed);
+    assert_eq!(report.run.non_finite_commands, 0);
+    assert_eq!(report.run.lockstep_timeouts, 0);
+    assert!(
+        inj.duplicate > 0 && inj.corrupt > 0 && inj.drop > 0,
+        "{inj:?}"
+    );
+    assert_eq!(
+        (inj.reorder, inj.freeze, inj.partitioned),
+        (1, 3, 8),
+        "{inj:?}"
+    );
+    let ap = |v: usize, k: &str| report.autopilots[v][k].as_u64().unwrap();
+    // Vessel 0: a reordered pair shows as one gap and one late frame; duplicates as
+    // repeats. Neither is a fault.
+    assert_eq!(ap(0, "frames_out_of_order"), inj.reorder + inj.duplicate);
+    assert_eq!(ap(0, "frames_missed"), inj.reorder);
+    assert_eq!(ap(0, "stale_events") + ap(0, "stuck_events"), 0);
+    // Vessel 1: every corrupted frame fails its CRC (and leaves a gap, unless it was
+    // its voyage's last); the freeze repeats one frame three times (stuck) and hides
+    // the three it replaced.
+    assert_eq!(ap(1, "frames_crc"), inj.corrupt);
+    assert_eq!(ap(1, "stuck_events"), 1);
+    assert_eq!(ap(1, "frames_out_of_order"), inj.freeze);
+    let missed = ap(1, "frames_missed");
+    assert!(
+        missed <= inj.freeze + inj.corrupt && missed + 4 >= inj.freeze + inj.corrupt,
+        "{missed} missed, {inj:?}"
+    );
+    // Vessel 2: every drop that a later frame of the same voyage reveals is a gap.
+    assert_eq!(ap(2, "frames_missed"), inj.drop_observable);
+    // Vessel 3: the partition is a gap of its length.
+    assert_eq!(ap(3, "frames_missed"), inj.partitioned_observable);
+    assert_eq!(inj.partitioned_observable, 8);
+    for v in 0..4 {
+        assert_eq!(ap(v, "policy_non_finite"), 0);
+    }
+    assert!(report.run.summary.episodes >= 4);
+}

@@ -9,6 +9,7 @@
 
 pub mod faults;
 pub mod nmea;
+pub mod nmea_node;
 pub mod record;
 pub mod recording;
 pub mod replay;

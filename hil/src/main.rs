@@ -5,7 +5,8 @@
 //!               [--clock lockstep|realtime] [--rate-hz R] [--faults F.toml]
 //!               [--record run.mcap] [--json]
 //! portpilot-hil replay run.mcap --policy P
-//! portpilot-hil nmea --vessel ID --input tcp://HOST:PORT|DEVICE --connect ENDPOINT ...
+//! portpilot-hil nmea --vessel ID --input tcp://HOST:PORT|DEVICE (--map M | --origin-lat A
+//!                    --origin-lon B) [--goal-x X --goal-y Y] --connect ENDPOINT ...
 //! ```
 
 use std::path::PathBuf;
@@ -53,6 +54,86 @@ enum Cmd {
         #[arg(long)]
         no_shield: bool,
     },
+    /// Bridge an NMEA 0183 stream (heading, rate of turn, position, AIS) to a vessel's
+    /// sensor topic, and its autopilot's commands back to HTC sentences.
+    Nmea(NmeaArgs),
+}
+
+fn nmea_cmd(a: &NmeaArgs) -> anyhow::Result<()> {
+    use portpilot_hil::nmea_node::{NmeaNodeConfig, run};
+    use portpilot_onboard::node::NetConfig;
+    use std::sync::atomic::AtomicBool;
+    let origin = match (&a.map, a.origin_lat, a.origin_lon) {
+        (Some(m), _, _) => portpilot_sim::map::builtin(m)?.origin(),
+        (None, Some(lat_deg), Some(lon_deg)) => {
+            portpilot_protocol::geo::GeoOrigin { lat_deg, lon_deg }
+        }
+        _ => anyhow::bail!("give --map or both --origin-lat and --origin-lon"),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop))
+            .context("cannot install the signal handlers")?;
+    }
+    let cfg = NmeaNodeConfig {
+        vessel: a.vessel,
+        input: a.input.clone(),
+        origin,
+        goal: (a.goal_x, a.goal_y),
+        rate_hz: a.rate_hz,
+        max_seconds: a.max_seconds,
+        track_range_m: a.track_range_m,
+    };
+    let net = NetConfig {
+        connect: a.connect.clone(),
+        listen: a.listen.clone(),
+        ..NetConfig::default()
+    };
+    let report = run(&cfg, &net, &stop)?;
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct NmeaArgs {
+    /// The vessel whose sensors the stream describes.
+    #[arg(long)]
+    vessel: u32,
+    /// `tcp://HOST:PORT` (commands are written back to it) or a device/file path.
+    #[arg(long)]
+    input: String,
+    /// Take the local frame's geodetic origin from a builtin map (los_angeles, singapore,
+    /// rotterdam)...
+    #[arg(long, conflicts_with_all = ["origin_lat", "origin_lon"])]
+    map: Option<String>,
+    /// ... or give it: latitude, degrees north.
+    #[arg(long, requires = "origin_lon", allow_hyphen_values = true)]
+    origin_lat: Option<f64>,
+    /// Longitude, degrees east.
+    #[arg(long, requires = "origin_lat", allow_hyphen_values = true)]
+    origin_lon: Option<f64>,
+    /// Goal east of the origin, m.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    goal_x: f32,
+    /// Goal north of the origin, m.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    goal_y: f32,
+    /// Frame rate, Hz.
+    #[arg(long, default_value_t = 2.0)]
+    rate_hz: f64,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    max_seconds: Option<f64>,
+    /// AIS targets farther than this are left out of the tracks, m (the simulator's
+    /// track range).
+    #[arg(long, default_value_t = 200.0)]
+    track_range_m: f32,
+    /// Zenoh endpoint to connect to (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
 }
 
 #[derive(clap::Args)]
@@ -210,6 +291,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let r = match &cli.cmd {
         Cmd::Sil(a) => sil_cmd(a),
+        Cmd::Nmea(a) => nmea_cmd(a),
         Cmd::Replay {
             recording,
             policy,

@@ -312,3 +312,83 @@ fn check_refuses_a_bad_policy_and_bench_reports_zero_allocations() {
         assert!(v[k].as_f64().unwrap() > 0.0, "{k}: {v}");
     }
 }
+
+#[test]
+fn a_python_zenoh_peer_sends_frames_and_receives_commands() {
+    let have = Process::new("python3")
+        .args(["-c", "import zenoh"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !have {
+        assert!(
+            std::env::var_os("PORTPILOT_REQUIRE_PYTHON_ZENOH").is_none(),
+            "python3 with the PyPI eclipse-zenoh package is required here"
+        );
+        eprintln!("skipped: pip install eclipse-zenoh==1.10.*");
+        return;
+    }
+    let vessel = 5;
+    let n = 10u64;
+    let path = std::env::temp_dir().join(format!("pp-frames-{}.bin", std::process::id()));
+    let mut all = Vec::new();
+    for seq in 1..=n {
+        all.extend(frame(vessel, seq));
+    }
+    std::fs::write(&path, &all).unwrap();
+    let port = free_loopback_port().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let child = Process::new(BIN)
+        .args([
+            "run",
+            "--vessel",
+            &vessel.to_string(),
+            "--listen",
+            &endpoint,
+        ])
+        .args(["--schedule", "frame", "--policy"])
+        .arg(policy())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/py/zenoh_peer.py");
+    let out = Process::new("python3")
+        .arg(&script)
+        .args([&endpoint, &vessel.to_string()])
+        .arg(&path)
+        .arg(SensorFrame::WIRE_LEN.to_string())
+        .output()
+        .unwrap();
+    let fin = sigterm_and_collect(child);
+    let _ = std::fs::remove_file(&path);
+    assert!(
+        out.status.success(),
+        "zenoh_peer.py: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cmds: Vec<Command> = v["commands"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| {
+            let hex = h.as_str().unwrap();
+            let bytes: Vec<u8> = (0..hex.len())
+                .step_by(2)
+                .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+                .collect();
+            Command::decode(&bytes).unwrap()
+        })
+        .collect();
+    assert!(cmds.len() as u64 >= n, "{v}");
+    assert!(
+        cmds.iter()
+            .all(|c| c.vessel_id == vessel && c.mode != Mode::Failsafe)
+    );
+    assert_eq!(
+        cmds.last().unwrap().sensor_seq,
+        n,
+        "the last frame was answered"
+    );
+    assert_eq!(fin["frames_ok"], n, "{fin}");
+}

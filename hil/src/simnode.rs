@@ -414,12 +414,9 @@ impl SimNode {
                     for round in 0..rounds {
                         let mut want = Vec::with_capacity(usvs);
                         {
-                            let mut g = self.shared.lock();
+                            let g = self.shared.lock();
                             for (i, d) in deliveries.iter().enumerate() {
-                                if let Some(b) = d.get(round) {
-                                    if let Ok(h) = portpilot_protocol::wire::peek_header(b) {
-                                        g.sent.insert(i as u32, (h.seq, Instant::now()));
-                                    }
+                                if d.get(round).is_some() {
                                     let v = i as u32;
                                     let seq = g.latest.get(&v).map_or(0, |r| r.cmd.seq);
                                     want.push((v, seq + 1));
@@ -428,6 +425,10 @@ impl SimNode {
                         }
                         for &(v, _) in &want {
                             let b = &deliveries[v as usize][round];
+                            // The round trip is timed from this vessel's own publication.
+                            if let Ok(h) = portpilot_protocol::wire::peek_header(b) {
+                                self.shared.lock().sent.insert(v, (h.seq, Instant::now()));
+                            }
                             self.publish(v, b)?;
                             if let Some(o) = observer.as_deref_mut() {
                                 o.sensor(v, t_ns, b);

@@ -13,5 +13,6 @@ pub mod nmea_node;
 pub mod record;
 pub mod recording;
 pub mod replay;
+pub mod security;
 pub mod sil;
 pub mod simnode;

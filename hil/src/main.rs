@@ -177,6 +177,11 @@ struct SilArgs {
     /// Autopilots without their shield.
     #[arg(long)]
     no_shield: bool,
+    /// Secure the SIL network: fresh per-vessel user/password credentials and an access
+    /// list on the simulator (only vessel i's autopilot may command vessel i). The files
+    /// are written (mode 0600) to this directory.
+    #[arg(long, value_name = "DIR")]
+    secure: Option<PathBuf>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -242,6 +247,13 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
         no_shield: a.no_shield,
         extra_args: vec![],
         start_timeout: Duration::from_secs(30),
+        security: match &a.secure {
+            Some(dir) => Some(portpilot_hil::security::Security::generate(
+                dir,
+                cfg.source.usvs() as u32,
+            )?),
+            None => None,
+        },
     };
     let mut recorder = match &a.record {
         Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),

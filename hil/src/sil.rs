@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use portpilot_onboard::node::{NetConfig, free_loopback_port};
 
+use crate::security::Security;
 use crate::simnode::{NodeConfig, Observer, RunReport, SimNode};
 
 /// How the autopilot processes are started.
@@ -29,6 +30,8 @@ pub struct Fleet {
     pub extra_args: Vec<String>,
     /// Longest wait for every autopilot to come alive.
     pub start_timeout: Duration,
+    /// Authentication and access control of the SIL network (none: open loopback).
+    pub security: Option<Security>,
 }
 
 impl Fleet {
@@ -84,13 +87,21 @@ pub fn run(
     observer: Option<&mut dyn Observer>,
 ) -> anyhow::Result<SilReport> {
     let usvs = cfg.source.usvs();
-    let net = match net {
+    let mut net = match net {
         Some(n) => n,
         None => {
             let port = free_loopback_port().context("no free loopback port")?;
             NetConfig::loopback_peer(Some(format!("tcp/127.0.0.1:{port}")), vec![])
         }
     };
+    if let Some(sec) = &fleet.security {
+        anyhow::ensure!(
+            sec.vessels as usize >= usvs,
+            "the SIL credentials cover {} vessels, the worlds have {usvs}",
+            sec.vessels
+        );
+        net.config_file = Some(sec.simulator_config());
+    }
     let endpoint = net
         .listen
         .first()
@@ -111,6 +122,9 @@ pub fn run(
             .stderr(Stdio::piped());
         if fleet.no_shield {
             p.arg("--no-shield");
+        }
+        if let Some(sec) = &fleet.security {
+            p.arg("--zenoh-config").arg(sec.vessel_config(v));
         }
         let child = p
             .spawn()

@@ -1,0 +1,308 @@
+//! Security of the SIL network: with the simulator's user/password dictionary and access
+//! list on, a command published by anyone but vessel i's autopilot never reaches the
+//! simulator node, and so is never applied; a peer without credentials gets no session.
+//! The same publications on an open network do arrive (the control that shows the
+//! check can fail).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use portpilot_hil::faults::FaultPlan;
+use portpilot_hil::security::Security;
+use portpilot_hil::sil::{self, Fleet};
+use portpilot_hil::simnode::{Clock, NodeConfig, Observer, WorldSource};
+use portpilot_onboard::node::{NetConfig, free_loopback_port};
+use portpilot_protocol::keys::{self, Topic};
+use portpilot_protocol::wire::WireMessage;
+use portpilot_protocol::{Command, Mode};
+use portpilot_sim::world::WorldConfig;
+use portpilot_trainer::eval::{OnboardPilot, Source, evaluate_pilot};
+use zenoh::Wait;
+
+/// Sequence numbers at and above this mark a forged command.
+const FORGED: u64 = 1 << 60;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("portpilot-sec-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn forged(vessel: u32, n: u64) -> Vec<u8> {
+    let c = Command {
+        vessel_id: vessel,
+        seq: FORGED + n,
+        stamp_ns: 0,
+        sensor_seq: FORGED + n,
+        yaw_rate: 0.3,
+        surge_speed: 0.0,
+        mode: Mode::Autonomous,
+        reasons: Default::default(),
+    };
+    let mut b = vec![0u8; Command::WIRE_LEN];
+    c.encode(&mut b).unwrap();
+    b
+}
+
+fn peer(connect: &str, config: Option<&Path>) -> NetConfig {
+    NetConfig {
+        config_file: config.map(Path::to_path_buf),
+        ..NetConfig::loopback_peer(None, vec![connect.to_string()])
+    }
+}
+
+/// Counts the commands the listening node receives, by (key vessel, forged?).
+#[derive(Default)]
+struct Seen {
+    legit: [AtomicU64; 2],
+    forged: [AtomicU64; 2],
+}
+
+/// Opens a listening "simulator" session (secured or open), a session for each
+/// vessel's legitimate autopilot and one impostor authenticated as vessel 1 that
+/// publishes on vessel 0's command key; returns what the listener saw.
+fn exchange(secure: bool) -> (Arc<Seen>, bool) {
+    let dir = tmp(if secure { "acl" } else { "open" });
+    let sec = Security::generate(&dir, 2).unwrap();
+    let port = free_loopback_port().unwrap();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let mut sim = NetConfig::loopback_peer(Some(ep.clone()), vec![]);
+    if secure {
+        sim.config_file = Some(sec.simulator_config());
+    }
+    let sim = sim.open().unwrap();
+    let seen = Arc::new(Seen::default());
+    let s2 = Arc::clone(&seen);
+    let _sub = sim
+        .declare_subscriber(keys::key_all(Topic::Cmd))
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            let Some((v, Topic::Cmd)) = keys::parse(sample.key_expr().as_str()) else {
+                return;
+            };
+            let Ok(c) = Command::decode(&bytes) else {
+                return;
+            };
+            let v = (v as usize).min(1);
+            if c.seq >= FORGED {
+                s2.forged[v].fetch_add(1, Ordering::Relaxed);
+            } else {
+                s2.legit[v].fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .wait()
+        .unwrap();
+    let (c0, c1) = (sec.vessel_config(0), sec.vessel_config(1));
+    let creds = |c| secure.then_some(c);
+    let vessel0 = peer(&ep, creds(c0.as_path())).open().unwrap();
+    let vessel1 = peer(&ep, creds(c1.as_path())).open().unwrap();
+    // A peer with vessel 0's user name and a wrong password.
+    let bad = dir.join("bad.json5");
+    std::fs::write(
+        &bad,
+        r#"{ transport: { auth: { usrpwd: { user: "vessel0", password: "guess" } } },
+             connect: { exit_on_failure: true, timeout_ms: 2000 } }"#,
+    )
+    .unwrap();
+    let intruder_opened = peer(&ep, Some(&bad)).open().is_ok();
+
+    let p0 = vessel0
+        .declare_publisher(keys::key(0, Topic::Cmd))
+        .wait()
+        .unwrap();
+    let p1 = vessel1
+        .declare_publisher(keys::key(1, Topic::Cmd))
+        .wait()
+        .unwrap();
+    let impostor = vessel1
+        .declare_publisher(keys::key(0, Topic::Cmd))
+        .wait()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut n = 0u64;
+    // Publish until each legitimate stream has delivered 50 commands.
+    while (seen.legit[0].load(Ordering::Relaxed) < 50 || seen.legit[1].load(Ordering::Relaxed) < 50)
+        && Instant::now() < deadline
+    {
+        let mut legit = forged(0, 0);
+        Command {
+            seq: n + 1,
+            ..Command::decode(&legit).unwrap()
+        }
+        .encode(&mut legit)
+        .unwrap();
+        p0.put(legit.clone()).wait().unwrap();
+        let mut l1 = legit.clone();
+        Command {
+            vessel_id: 1,
+            ..Command::decode(&legit).unwrap()
+        }
+        .encode(&mut l1)
+        .unwrap();
+        p1.put(l1).wait().unwrap();
+        impostor.put(forged(0, n)).wait().unwrap();
+        n += 1;
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // Let anything in flight land.
+    std::thread::sleep(Duration::from_millis(300));
+    let _ = std::fs::remove_dir_all(&dir);
+    (seen, intruder_opened)
+}
+
+#[test]
+fn the_access_list_drops_an_impostors_commands_and_refuses_bad_credentials() {
+    let (seen, intruder) = exchange(true);
+    assert!(
+        seen.legit[0].load(Ordering::Relaxed) >= 50,
+        "vessel 0's own commands arrive"
+    );
+    assert!(
+        seen.legit[1].load(Ordering::Relaxed) >= 50,
+        "vessel 1's own commands arrive"
+    );
+    assert_eq!(
+        seen.forged[0].load(Ordering::Relaxed),
+        0,
+        "vessel 1 published on vessel 0's key: nothing may arrive"
+    );
+    assert!(!intruder, "a wrong password must not get a session");
+
+    // The control: on an open network the same impostor's commands do arrive.
+    let (open, _) = exchange(false);
+    assert!(open.legit[0].load(Ordering::Relaxed) >= 50);
+    assert!(
+        open.forged[0].load(Ordering::Relaxed) > 0,
+        "without the access list the impostor reaches the node"
+    );
+}
+
+/// Counts forged commands the simulator node hands to its observer.
+struct Watch(Arc<AtomicU64>, Arc<AtomicU64>);
+
+impl Observer for Watch {
+    fn sensor(&mut self, _: u32, _: u64, _: &[u8]) {}
+    fn command(&mut self, _: u32, _: u64, bytes: &[u8]) {
+        if let Ok(c) = Command::decode(bytes) {
+            if c.seq >= FORGED {
+                self.0.fetch_add(1, Ordering::Relaxed);
+            } else {
+                self.1.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+    fn status(&mut self, _: u32, _: u64, _: &[u8]) {}
+    fn world(&mut self, _: u64, _: &portpilot_sim::world::World) {}
+}
+
+#[test]
+fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
+    let policy = root().join("policies/default.safetensors");
+    let st = portpilot_sim::stage::by_name("2a").unwrap();
+    assert_eq!(st.usvs, 2);
+    let map = Arc::new(portpilot_sim::map::builtin(&st.map).unwrap());
+    let (episodes, seed) = (4, 5);
+    let cfg = NodeConfig {
+        source: WorldSource::Stage(st, map),
+        episodes,
+        seed,
+        world: WorldConfig::default(),
+        clock: Clock::Lockstep {
+            timeout: Duration::from_secs(10),
+        },
+        faults: FaultPlan::default(),
+        max_ticks: None,
+    };
+    let dir = tmp("sil");
+    let sec = Security::generate(&dir, 2).unwrap();
+    let port = free_loopback_port().unwrap();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let exe = std::env::current_exe().unwrap();
+    let onboard = exe
+        .parent()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .join("portpilot-onboard");
+    assert!(onboard.exists(), "{} is missing", onboard.display());
+    let fleet = Fleet {
+        onboard,
+        policy: policy.clone(),
+        schedule: "frame".into(),
+        no_shield: false,
+        extra_args: vec![],
+        start_timeout: Duration::from_secs(60),
+        security: Some(sec.clone()),
+    };
+
+    // The impostor: vessel 1's valid credentials, forging vessel 0's commands at 500 Hz
+    // for the whole run.
+    let stop = Arc::new(AtomicBool::new(false));
+    let published = Arc::new(AtomicU64::new(0));
+    let imp = {
+        let (stop, published) = (Arc::clone(&stop), Arc::clone(&published));
+        let cfg = peer(&ep, Some(&sec.vessel_config(1)));
+        std::thread::spawn(move || {
+            let s = cfg.open().unwrap();
+            let p = s
+                .declare_publisher(keys::key(0, Topic::Cmd))
+                .wait()
+                .unwrap();
+            let mut n = 0;
+            while !stop.load(Ordering::Relaxed) {
+                p.put(forged(0, n)).wait().unwrap();
+                published.fetch_add(1, Ordering::Relaxed);
+                n += 1;
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        })
+    };
+    let (forged_seen, legit_seen) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+    let mut watch = Watch(Arc::clone(&forged_seen), Arc::clone(&legit_seen));
+    let report = sil::run(
+        &cfg,
+        &fleet,
+        Some(NetConfig::loopback_peer(Some(ep), vec![])),
+        Some(&mut watch as &mut dyn Observer),
+    );
+    stop.store(true, Ordering::Relaxed);
+    imp.join().unwrap();
+    let report = report.unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(report.crashed.is_empty(), "crashed: {:?}", report.crashed);
+    assert!(
+        published.load(Ordering::Relaxed) > 100,
+        "the impostor published"
+    );
+    assert!(
+        legit_seen.load(Ordering::Relaxed) > 100,
+        "the autopilots' commands arrived"
+    );
+    assert_eq!(
+        forged_seen.load(Ordering::Relaxed),
+        0,
+        "no forged command reached the node"
+    );
+    assert_eq!(report.run.refused_commands, 0);
+    assert_eq!(report.run.lockstep_timeouts, 0);
+
+    // The run is exactly the in-process autopilot's on the same episodes.
+    let bytes = std::fs::read(&policy).unwrap();
+    let (reference, ref_eps) = evaluate_pilot(
+        |n| OnboardPilot::new(&bytes, n, 2, true),
+        &Source::Stage(st),
+        episodes,
+        seed,
+        2,
+        &WorldConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(report.run.summary, reference);
+    assert_eq!(report.run.episodes, ref_eps);
+}

@@ -8,6 +8,7 @@
 //!   channels) and crash-tolerant reading back for replay.
 
 pub mod faults;
+pub mod latency;
 pub mod nmea;
 pub mod nmea_node;
 pub mod record;

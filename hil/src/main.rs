@@ -4,6 +4,8 @@
 //! portpilot-hil sil (--stage S | --scenario F) --policy P --episodes N [--seed S]
 //!               [--clock lockstep|realtime] [--rate-hz R] [--faults F.toml]
 //!               [--record run.mcap] [--json]
+//! portpilot-hil latency [--stage 3-12v12] --policy P [--rate-hz 10] [--ticks-per-block N]
+//!                       [--blocks B] [--record-dir D] [--json]
 //! portpilot-hil replay run.mcap --policy P
 //! portpilot-hil nmea --vessel ID --input tcp://HOST:PORT|DEVICE (--map M | --origin-lat A
 //!                    --origin-lon B) [--goal-x X --goal-y Y] --connect ENDPOINT ...
@@ -54,6 +56,9 @@ enum Cmd {
         #[arg(long)]
         no_shield: bool,
     },
+    /// Round-trip latency in real time: autopilots against the bare-link echo (and
+    /// optionally with recording), alternating block by block.
+    Latency(LatencyArgs),
     /// Bridge an NMEA 0183 stream (heading, rate of turn, position, AIS) to a vessel's
     /// sensor topic, and its autopilot's commands back to HTC sentences.
     Nmea(NmeaArgs),
@@ -187,6 +192,81 @@ struct SilArgs {
     json: bool,
 }
 
+#[derive(clap::Args)]
+struct LatencyArgs {
+    /// Stage (default: Rotterdam with 12 USVs).
+    #[arg(long, default_value = "3-12v12")]
+    stage: String,
+    /// The policy every autopilot loads.
+    #[arg(long)]
+    policy: PathBuf,
+    /// Tick rate, Hz.
+    #[arg(long, default_value_t = 10.0)]
+    rate_hz: f64,
+    /// Simulator ticks per block.
+    #[arg(long, default_value_t = 500)]
+    ticks_per_block: u64,
+    /// Blocks per arm.
+    #[arg(long, default_value_t = 2)]
+    blocks: usize,
+    /// Evaluation seed.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Also run the autopilots with the run recorded to MCAP files in this directory.
+    #[arg(long)]
+    record_dir: Option<PathBuf>,
+    /// The `portpilot-onboard` executable (default: next to this one).
+    #[arg(long)]
+    onboard: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.rate_hz > 0.0, "--rate-hz must be positive");
+    anyhow::ensure!(
+        a.blocks > 0 && a.ticks_per_block > 0,
+        "--blocks and --ticks-per-block must be positive"
+    );
+    let cfg = NodeConfig {
+        source: source(Some(&a.stage), None)?,
+        episodes: usize::MAX / 4,
+        seed: a.seed,
+        world: WorldConfig::default(),
+        clock: Clock::Realtime {
+            period: Duration::from_secs_f64(1.0 / a.rate_hz),
+        },
+        faults: FaultPlan::default(),
+        max_ticks: Some(a.ticks_per_block),
+    };
+    let fleet = Fleet {
+        onboard: a.onboard.clone().unwrap_or_else(Fleet::default_onboard),
+        policy: a.policy.clone(),
+        schedule: "frame".into(),
+        no_shield: false,
+        extra_args: vec![],
+        start_timeout: Duration::from_secs(30),
+        security: None,
+        echo: false,
+    };
+    let r = portpilot_hil::latency::measure(
+        &cfg,
+        &fleet,
+        a.blocks,
+        a.record_dir.as_deref(),
+        a.rate_hz,
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    }
+    let crashed: usize = r.arms.iter().map(|a| a.crashed).sum();
+    anyhow::ensure!(crashed == 0, "{crashed} processes crashed");
+    Ok(())
+}
+
 fn source(stage: Option<&str>, scenario: Option<&PathBuf>) -> anyhow::Result<WorldSource> {
     match (stage, scenario) {
         (Some(s), None) => {
@@ -204,13 +284,7 @@ fn source(stage: Option<&str>, scenario: Option<&PathBuf>) -> anyhow::Result<Wor
     }
 }
 
-fn percentile_us(sorted: &[u64], q: f64) -> Option<f64> {
-    if sorted.is_empty() {
-        return None;
-    }
-    let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
-    Some(sorted[i.min(sorted.len() - 1)] as f64 / 1e3)
-}
+use portpilot_hil::latency::percentile_us;
 
 fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
     let src = source(a.stage.as_deref(), a.scenario.as_ref())?;
@@ -254,6 +328,7 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
             )?),
             None => None,
         },
+        echo: false,
     };
     let mut recorder = match &a.record {
         Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),
@@ -304,6 +379,7 @@ fn main() -> ExitCode {
     let r = match &cli.cmd {
         Cmd::Sil(a) => sil_cmd(a),
         Cmd::Nmea(a) => nmea_cmd(a),
+        Cmd::Latency(a) => latency_cmd(a),
         Cmd::Replay {
             recording,
             policy,

@@ -32,6 +32,9 @@ pub struct Fleet {
     pub start_timeout: Duration,
     /// Authentication and access control of the SIL network (none: open loopback).
     pub security: Option<Security>,
+    /// Start `portpilot-onboard echo` (answers every frame at once, no autopilot)
+    /// instead of `run`: the bare-link baseline of latency measurements.
+    pub echo: bool,
 }
 
 impl Fleet {
@@ -112,14 +115,20 @@ pub fn run(
     let mut children = Children(Vec::with_capacity(usvs));
     for v in 0..usvs as u32 {
         let mut p = Process::new(&fleet.onboard);
-        p.args(["run", "--vessel", &v.to_string(), "--connect", &endpoint])
-            .arg("--policy")
-            .arg(&fleet.policy)
-            .args(["--schedule", &fleet.schedule, "--status-every", "1"])
-            .args(&fleet.extra_args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
+        p.args([
+            if fleet.echo { "echo" } else { "run" },
+            "--vessel",
+            &v.to_string(),
+            "--connect",
+            &endpoint,
+        ])
+        .arg("--policy")
+        .arg(&fleet.policy)
+        .args(["--schedule", &fleet.schedule, "--status-every", "1"])
+        .args(&fleet.extra_args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
         if fleet.no_shield {
             p.arg("--no-shield");
         }

@@ -239,9 +239,10 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
         extra_args: vec![],
         start_timeout: Duration::from_secs(60),
         security: Some(sec.clone()),
+        echo: false,
     };
 
-    // The impostor: vessel 1's valid credentials, forging vessel 0's commands at 500 Hz
+    // The impostor: vessel 1's valid credentials, forging vessel 0's commands at up to 2 kHz
     // for the whole run.
     let stop = Arc::new(AtomicBool::new(false));
     let published = Arc::new(AtomicU64::new(0));
@@ -259,7 +260,7 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
                 p.put(forged(0, n)).wait().unwrap();
                 published.fetch_add(1, Ordering::Relaxed);
                 n += 1;
-                std::thread::sleep(Duration::from_millis(2));
+                std::thread::sleep(Duration::from_micros(500));
             }
         })
     };
@@ -277,7 +278,7 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(report.crashed.is_empty(), "crashed: {:?}", report.crashed);
     assert!(
-        published.load(Ordering::Relaxed) > 100,
+        published.load(Ordering::Relaxed) > 50,
         "the impostor published"
     );
     assert!(

@@ -56,6 +56,8 @@ fn fleet(policy: &Path) -> Fleet {
         no_shield: false,
         extra_args: vec![],
         start_timeout: Duration::from_secs(60),
+        security: None,
+        echo: false,
     }
 }
 

@@ -4,12 +4,15 @@
 //!   `portpilot/<vessel>/sensors`, ticks the autopilot on its own thread and publishes
 //!   `Command` and `Status`; declares the liveliness token `portpilot/<vessel>/alive`;
 //!   stops cleanly on SIGINT/SIGTERM and prints its final status as one JSON line.
+//! * `echo`: answers every frame at once, without the autopilot (the bare-link
+//!   baseline of SIL latency measurements).
 //! * `bench`: replays realistic frames through the tick and prints its latency
 //!   percentiles and the allocations counted inside the loop.
 //! * `check`: validates a policy file and runs its self-test.
 
 mod alloc;
 mod bench;
+mod echo;
 mod run;
 mod scene;
 
@@ -49,6 +52,10 @@ pub enum Schedule {
 enum Cmd {
     /// Run the autopilot for one vessel over zenoh.
     Run(RunArgs),
+    /// Answer every frame at once with a stop command from zenoh's callback, without the
+    /// autopilot: the bare-link baseline of a latency measurement (`run`'s arguments;
+    /// the policy is not loaded).
+    Echo(RunArgs),
     /// Time the tick on realistic frames and count its allocations.
     Bench(BenchArgs),
     /// Validate a policy file (format, checksum, layout, tick, self-test).
@@ -212,6 +219,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
         Cmd::Run(args) => run::run(&args),
+        Cmd::Echo(args) => echo::echo(&args),
         Cmd::Bench(args) => bench::bench(&args),
         Cmd::Check { policy, tick_ms } => check(&policy, tick_ms),
     };

@@ -1,11 +1,12 @@
 //! `run`: the autopilot process.
 //!
-//! Three threads, and only fixed-size buffers cross between them:
+//! Deadline schedule (deployment): three threads, and only fixed-size buffers cross
+//! between them:
 //!
 //! ```text
-//!  zenoh runtime ──callback──► Inbox (latest frame, [u8; N] under a mutex + condvar)
+//!  zenoh runtime ──callback──► Inbox (latest frame, [u8; N] under a mutex)
 //!                                   │ copy out
-//!                              tick thread: Autopilot::tick* → encode Command / Status
+//!                              tick thread: Autopilot::tick → encode Command / Status
 //!                                   │ try_send([u8; M])   (bounded, preallocated)
 //!  zenoh publishers ◄── I/O thread ◄┘
 //! ```
@@ -13,16 +14,21 @@
 //! The tick thread never allocates, never blocks on the network and never waits for the
 //! I/O thread: a full outgoing queue drops the message and counts it. Zenoh allocates on
 //! its own threads (the callback copies into the inbox; the I/O thread builds payloads).
+//! Tick `k` starts at `t0 + k * period` (absolute deadlines, so jitter does not
+//! accumulate); a tick that starts after the next deadline is an overrun and the missed
+//! deadlines are skipped, not bunched.
 //!
-//! Deadline schedule: tick `k` starts at `t0 + k * period` (absolute deadlines, so
-//! jitter does not accumulate); a tick that starts after the next deadline is an overrun
-//! and the missed deadlines are skipped, not bunched. Frame schedule: a tick per
-//! arriving frame on the sensor's clock ([`Autopilot::tick_on_arrival`]), and, once the
-//! first frame has arrived, a watchdog tick with nothing after `watchdog` without frames.
+//! Frame schedule (lockstep SIL, sensor-driven vessels): the frame *is* the clock, so
+//! the tick runs where the frame arrives, in zenoh's receive callback, on the sensor's
+//! clock ([`Autopilot::tick_on_arrival`]), and the command is published from there: the
+//! shortest path from frame to command, with no thread hand-over on the way. A
+//! watchdog thread ticks with nothing once `watchdog` passes without a frame (armed at
+//! the first frame). The autopilot's tick allocates nothing on either schedule; only
+//! zenoh's own receive and publish code does.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
 use std::time::{Duration, Instant};
 
@@ -58,7 +64,6 @@ struct Slot {
 /// The latest received frame, handed from zenoh's callback to the tick thread.
 pub struct Inbox {
     slot: Mutex<Slot>,
-    ready: Condvar,
     received: AtomicU64,
     overwritten: AtomicU64,
 }
@@ -71,7 +76,6 @@ impl Inbox {
                 len: 0,
                 fresh: false,
             }),
-            ready: Condvar::new(),
             received: AtomicU64::new(0),
             overwritten: AtomicU64::new(0),
         }
@@ -88,8 +92,6 @@ impl Inbox {
         }
         s.fresh = true;
         self.received.fetch_add(1, Ordering::Relaxed);
-        drop(s);
-        self.ready.notify_one();
     }
 
     /// Copies out the latest message if one arrived since the last take; its length.
@@ -105,16 +107,6 @@ impl Inbox {
         s.fresh = false;
         out[..s.len].copy_from_slice(&s.buf[..s.len]);
         Some(s.len)
-    }
-
-    /// Waits up to `timeout` for a message and copies it out.
-    fn wait_take(&self, out: &mut [u8; RX_CAP], timeout: Duration) -> Option<usize> {
-        let s = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
-        let (mut s, _) = self
-            .ready
-            .wait_timeout_while(s, timeout, |s| !s.fresh)
-            .unwrap_or_else(PoisonError::into_inner);
-        Self::take_locked(&mut s, out)
     }
 }
 
@@ -135,10 +127,25 @@ struct TickReport {
     status: Status,
     dropped_out: u64,
     encode_errors: u64,
+    publish_errors: u64,
+}
+
+/// Where encoded messages go.
+enum Sink {
+    /// The bounded queue to the I/O thread (deadline schedule).
+    Queue(SyncSender<Out>),
+    /// Straight to the publishers, from the thread that ticked (frame schedule).
+    Direct(Box<Direct>),
+}
+
+struct Direct {
+    cmd: zenoh::pubsub::Publisher<'static>,
+    status: zenoh::pubsub::Publisher<'static>,
+    errors: u64,
 }
 
 struct Outbox {
-    tx: SyncSender<Out>,
+    sink: Sink,
     dropped: u64,
     encode_errors: u64,
 }
@@ -150,16 +157,37 @@ impl Outbox {
             len: 0,
             buf: [0; OUT_CAP],
         };
-        match m.encode(&mut msg.buf) {
-            Ok(n) => {
-                msg.len = n;
-                if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
-                    self.tx.try_send(msg)
+        let Ok(n) = m.encode(&mut msg.buf) else {
+            self.encode_errors += 1;
+            return;
+        };
+        msg.len = n;
+        match &mut self.sink {
+            Sink::Queue(tx) => {
+                if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(msg)
                 {
                     self.dropped += 1;
                 }
             }
-            Err(_) => self.encode_errors += 1,
+            Sink::Direct(d) => {
+                let p = match topic {
+                    OutTopic::Cmd => &d.cmd,
+                    OutTopic::Status => &d.status,
+                };
+                if let Err(e) = p.put(&msg.buf[..n]).wait() {
+                    d.errors += 1;
+                    if d.errors <= 5 {
+                        eprintln!("portpilot-onboard: publish failed: {e}");
+                    }
+                }
+            }
+        }
+    }
+
+    fn publish_errors(&self) -> u64 {
+        match self.sink {
+            Sink::Queue(_) => 0,
+            Sink::Direct(ref d) => d.errors,
         }
     }
 }
@@ -223,34 +251,58 @@ impl TickLoop {
             }
         }
     }
+}
 
-    fn frame(&mut self, watchdog: Duration) {
-        let mut last_tick = Instant::now();
-        // The watchdog arms at the first frame: before it the vessel is in its start-up
-        // minimum-risk state and there is no stream to go stale.
-        let mut armed = false;
-        while !self.done() {
-            // Wake at least every 50 ms to see a stop request.
-            let remaining = watchdog.saturating_sub(last_tick.elapsed());
-            let n = self
-                .inbox
-                .wait_take(&mut self.rx, remaining.min(Duration::from_millis(50)));
-            let start = Instant::now();
-            let cmd = match n {
-                Some(n) => {
-                    armed = true;
-                    self.ap.tick_on_arrival(&self.rx[..n])
-                }
-                None if armed && last_tick.elapsed() >= watchdog => {
-                    let elapsed = last_tick.elapsed().as_nanos() as u64;
-                    self.ap.tick_watchdog(elapsed)
-                }
-                None => continue,
-            };
-            last_tick = start;
-            self.emit(&cmd, start.elapsed(), false);
+/// The frame schedule's state, shared by zenoh's callback and the watchdog thread.
+struct FrameDriver {
+    tl: TickLoop,
+    last_tick: Instant,
+    /// The watchdog arms at the first frame: before it the vessel is in its start-up
+    /// minimum-risk state and there is no stream to go stale.
+    armed: bool,
+    received: u64,
+}
+
+impl FrameDriver {
+    fn on_frame(&mut self, bytes: &[u8]) {
+        self.received += 1;
+        if self.tl.done() {
+            return;
         }
+        let start = Instant::now();
+        self.armed = true;
+        let cmd = self.tl.ap.tick_on_arrival(bytes);
+        self.last_tick = start;
+        self.tl.emit(&cmd, start.elapsed(), false);
     }
+
+    /// Ticks with nothing if the watchdog has expired; how long until it next may.
+    fn on_watchdog(&mut self, watchdog: Duration) -> Duration {
+        let since = self.last_tick.elapsed();
+        if !self.armed || self.tl.done() {
+            return watchdog;
+        }
+        if since < watchdog {
+            return watchdog - since;
+        }
+        let start = Instant::now();
+        let cmd = self.tl.ap.tick_watchdog(since.as_nanos() as u64);
+        self.last_tick = start;
+        self.tl.emit(&cmd, start.elapsed(), false);
+        watchdog
+    }
+}
+
+fn alive(session: &zenoh::Session, v: u32) -> anyhow::Result<zenoh::liveliness::LivelinessToken> {
+    session
+        .liveliness()
+        .declare_token(keys::key(v, Topic::Alive))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare the liveliness token: {e}"))
+}
+
+fn lock(d: &Mutex<FrameDriver>) -> std::sync::MutexGuard<'_, FrameDriver> {
+    d.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 fn io_loop(
@@ -288,13 +340,6 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
     let session = args.net().open()?;
     let v = args.vessel;
-    let inbox = Arc::new(Inbox::new());
-    let sink = Arc::clone(&inbox);
-    let sub = session
-        .declare_subscriber(keys::key(v, Topic::Sensors))
-        .callback(move |sample| sink.put(&sample.payload().to_bytes()))
-        .wait()
-        .map_err(|e| anyhow::anyhow!("cannot subscribe to the sensors: {e}"))?;
     let cmd_pub = session
         .declare_publisher(keys::key(v, Topic::Cmd))
         .congestion_control(CongestionControl::Block)
@@ -307,25 +352,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         .express(true)
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot declare the status publisher: {e}"))?;
-    let token = session
-        .liveliness()
-        .declare_token(keys::key(v, Topic::Alive))
-        .wait()
-        .map_err(|e| anyhow::anyhow!("cannot declare the liveliness token: {e}"))?;
-
-    let (tx, rx) = sync_channel::<Out>(OUT_DEPTH);
-    let io = thread::Builder::new()
-        .name("zenoh-io".into())
-        .spawn(move || io_loop(rx, cmd_pub, status_pub))
-        .context("cannot start the I/O thread")?;
     let period = Duration::from_millis(args.tick_ms);
     let schedule = args.schedule;
     let watchdog = args.watchdog_ms.map_or(period, Duration::from_millis);
-    let mut tl = TickLoop {
+    let inbox = Arc::new(Inbox::new());
+    let tick_loop = |sink| TickLoop {
         ap,
         inbox: Arc::clone(&inbox),
         out: Outbox {
-            tx,
+            sink,
             dropped: 0,
             encode_errors: 0,
         },
@@ -344,27 +379,83 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         args.tick_ms,
         if args.no_shield { "off" } else { "on" }
     );
-    let ticker = thread::Builder::new()
-        .name("tick".into())
-        .spawn(move || {
-            match schedule {
-                Schedule::Deadline => tl.deadline(),
-                Schedule::Frame => tl.frame(watchdog),
+    // Subscribing comes last but one, so no frame meets a half-built autopilot; the
+    // token, last, tells the simulator this vessel is ready.
+    let (sub, token, report, received) = match schedule {
+        Schedule::Deadline => {
+            let sink = Arc::clone(&inbox);
+            let sub = session
+                .declare_subscriber(keys::key(v, Topic::Sensors))
+                .callback(move |sample| sink.put(&sample.payload().to_bytes()))
+                .wait()
+                .map_err(|e| anyhow::anyhow!("cannot subscribe to the sensors: {e}"))?;
+            let token = alive(&session, v)?;
+            let (tx, rx) = sync_channel::<Out>(OUT_DEPTH);
+            let io = thread::Builder::new()
+                .name("zenoh-io".into())
+                .spawn(move || io_loop(rx, cmd_pub, status_pub))
+                .context("cannot start the I/O thread")?;
+            let mut tl = tick_loop(Sink::Queue(tx));
+            let ticker = thread::Builder::new()
+                .name("tick".into())
+                .spawn(move || {
+                    tl.deadline();
+                    TickReport {
+                        status: tl.ap.status(),
+                        dropped_out: tl.out.dropped,
+                        encode_errors: tl.out.encode_errors,
+                        publish_errors: 0,
+                    }
+                })
+                .context("cannot start the tick thread")?;
+            let mut report = ticker
+                .join()
+                .map_err(|_| anyhow::anyhow!("the tick thread panicked"))?;
+            // The tick thread's sender is gone: the I/O thread drains the queue and ends.
+            report.publish_errors = io
+                .join()
+                .map_err(|_| anyhow::anyhow!("the I/O thread panicked"))?;
+            (sub, token, report, inbox.received.load(Ordering::Relaxed))
+        }
+        Schedule::Frame => {
+            let driver = Arc::new(Mutex::new(FrameDriver {
+                tl: tick_loop(Sink::Direct(Box::new(Direct {
+                    cmd: cmd_pub,
+                    status: status_pub,
+                    errors: 0,
+                }))),
+                last_tick: Instant::now(),
+                armed: false,
+                received: 0,
+            }));
+            let d = Arc::clone(&driver);
+            let sub = session
+                .declare_subscriber(keys::key(v, Topic::Sensors))
+                .callback(move |sample| lock(&d).on_frame(&sample.payload().to_bytes()))
+                .wait()
+                .map_err(|e| anyhow::anyhow!("cannot subscribe to the sensors: {e}"))?;
+            let token = alive(&session, v)?;
+            // This thread is the watchdog; it wakes at least every 50 ms to see a stop.
+            loop {
+                let next = {
+                    let mut g = lock(&driver);
+                    if g.tl.done() {
+                        break;
+                    }
+                    g.on_watchdog(watchdog)
+                };
+                thread::sleep(next.min(Duration::from_millis(50)));
             }
-            TickReport {
-                status: tl.ap.status(),
-                dropped_out: tl.out.dropped,
-                encode_errors: tl.out.encode_errors,
-            }
-        })
-        .context("cannot start the tick thread")?;
-    let report = ticker
-        .join()
-        .map_err(|_| anyhow::anyhow!("the tick thread panicked"))?;
-    // The tick thread's sender is gone: the I/O thread drains the queue and ends.
-    let publish_errors = io
-        .join()
-        .map_err(|_| anyhow::anyhow!("the I/O thread panicked"))?;
+            let g = lock(&driver);
+            let report = TickReport {
+                status: g.tl.ap.status(),
+                dropped_out: g.tl.out.dropped,
+                encode_errors: g.tl.out.encode_errors,
+                publish_errors: g.tl.out.publish_errors(),
+            };
+            (sub, token, report, g.received)
+        }
+    };
     drop(token);
     drop(sub);
     session
@@ -377,7 +468,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         "ticks": s.ticks,
         "overruns": s.overruns,
         "max_tick_ns": s.max_tick_ns,
-        "frames_received": inbox.received.load(Ordering::Relaxed),
+        "frames_received": received,
         "frames_overwritten": inbox.overwritten.load(Ordering::Relaxed),
         "frames_ok": s.frames_ok,
         "frames_crc": s.frames_crc,
@@ -392,7 +483,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         "failsafe_ticks": s.failsafe_ticks,
         "outgoing_dropped": report.dropped_out,
         "encode_errors": report.encode_errors,
-        "publish_errors": publish_errors,
+        "publish_errors": report.publish_errors,
     });
     println!("{out}");
     eprintln!(

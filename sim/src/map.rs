@@ -76,12 +76,18 @@ pub fn builtin_source(name: &str) -> Option<&'static str> {
 }
 
 /// Loads a built-in map: `"los_angeles"`, `"singapore"` (or its file stem
-/// `"singapore_pasir_panjang"`) or `"rotterdam"`.
+/// `"singapore_pasir_panjang"`) or `"rotterdam"`; any of them with the suffix
+/// `"_mirrored"` is its mirror image ([`MapSpec::mirrored`]).
 pub fn builtin(name: &str) -> Result<Map, MapError> {
-    let src = builtin_source(name).ok_or_else(|| MapError::UnknownBuiltin {
+    let (base, mirrored) = match name.strip_suffix("_mirrored") {
+        Some(b) => (b, true),
+        None => (name, false),
+    };
+    let src = builtin_source(base).ok_or_else(|| MapError::UnknownBuiltin {
         name: name.to_string(),
     })?;
-    from_toml_str(src)
+    let spec = parse_spec(src)?;
+    Map::from_spec(&if mirrored { spec.mirrored() } else { spec })
 }
 
 /// Parses map TOML into a [`MapSpec`] without validating its geometry.

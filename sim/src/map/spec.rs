@@ -85,6 +85,57 @@ pub struct MapSpec {
     pub lanes: Vec<LaneSpec>,
 }
 
+fn flip(p: &mut [f64; 2]) {
+    p[0] = -p[0];
+}
+
+fn flip_rect(r: &mut RectSpec) {
+    r.cx = -r.cx;
+    r.heading_deg = 180.0 - r.heading_deg;
+}
+
+impl MapSpec {
+    /// The mirror image of the port about its north-south axis (`x -> -x`): every
+    /// coast, obstacle, zone, route and lane reflected, the geodetic origin kept. A
+    /// port of the same difficulty that no policy has seen, with every turn of its
+    /// channels the other way round: the generalisation suite's "mirrored" case.
+    pub fn mirrored(&self) -> MapSpec {
+        let mut m = self.clone();
+        m.name = format!("{} (mirrored)", self.name);
+        m.bounds.points.iter_mut().for_each(flip);
+        for l in &mut m.land {
+            l.points.iter_mut().for_each(flip);
+        }
+        for o in &mut m.obstacles {
+            if let Some(c) = &mut o.circle {
+                c.x = -c.x;
+            }
+            if let Some(r) = &mut o.rect {
+                flip_rect(r);
+            }
+            if let Some(p) = &mut o.points {
+                p.iter_mut().for_each(flip);
+            }
+            if let Some(r) = &mut o.row {
+                flip(&mut r.from);
+                flip(&mut r.to);
+            }
+        }
+        for z in &mut m.zones {
+            if let Some(r) = &mut z.rect {
+                flip_rect(r);
+            }
+            if let Some(c) = &mut z.circle {
+                c.x = -c.x;
+            }
+        }
+        for l in &mut m.lanes {
+            l.points.iter_mut().for_each(flip);
+        }
+        m
+    }
+}
+
 /// The map's geodetic origin.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1011,3 +1011,34 @@ fn bench_radar_sweep_rotterdam() {
         );
     }
 }
+
+#[test]
+fn a_mirrored_port_is_the_reflection_of_the_original() {
+    let mut rng = Pcg64::seed_from_u64(9);
+    for name in BUILTIN_NAMES {
+        let a = load(name);
+        let b = builtin(&format!("{name}_mirrored")).unwrap();
+        assert_ne!(a.name(), b.name());
+        assert_eq!(a.zones().len(), b.zones().len());
+        assert_eq!(a.routes().len(), b.routes().len());
+        let e = a.extent();
+        let mut water = 0;
+        for _ in 0..4000 {
+            let x = uniform(&mut rng, e.min_x, e.max_x);
+            let y = uniform(&mut rng, e.min_y, e.max_y);
+            let nav = a.is_navigable(x, y);
+            water += usize::from(nav);
+            assert_eq!(nav, b.is_navigable(-x, y), "{name} at ({x:.1}, {y:.1})");
+            let (ca, cb) = (a.clearance(x, y, 50.0), b.clearance(-x, y, 50.0));
+            assert!((ca - cb).abs() < 1e-6, "{name}: clearance {ca} vs {cb}");
+        }
+        assert!(water > 400, "{name}: the samples reached the water");
+        for (za, zb) in a.zones().iter().zip(b.zones()) {
+            let (ax, ay) = za.centre();
+            let (bx, by) = zb.centre();
+            assert!((ax + bx).abs() < 1e-9 && (ay - by).abs() < 1e-9);
+            assert!((za.area() - zb.area()).abs() < 1e-6);
+        }
+    }
+    assert!(builtin("atlantis_mirrored").is_err());
+}

@@ -107,7 +107,9 @@ mod tests {
                 ("3", 4, 4),
                 ("3-6v6", 6, 6),
                 ("3-12v12", 12, 12),
-                ("3-mirrored", 4, 4)
+                ("3-mirrored", 4, 4),
+                ("1b-mirrored", 1, 1),
+                ("2b-mirrored", 2, 4)
             ]
         );
         assert_eq!(by_name("1").unwrap().name, "1b");

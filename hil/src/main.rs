@@ -215,6 +215,9 @@ struct LatencyArgs {
     /// Also run the autopilots with the run recorded to MCAP files in this directory.
     #[arg(long)]
     record_dir: Option<PathBuf>,
+    /// Each autopilot's `Status` rate: every this many ticks (10: once a second at 10 Hz).
+    #[arg(long, default_value_t = 10)]
+    status_every: u64,
     /// The `portpilot-onboard` executable (default: next to this one).
     #[arg(long)]
     onboard: Option<PathBuf>,
@@ -249,6 +252,7 @@ fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
         start_timeout: Duration::from_secs(30),
         security: None,
         echo: false,
+        status_every: a.status_every,
     };
     let r = portpilot_hil::latency::measure(
         &cfg,
@@ -329,6 +333,7 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
             None => None,
         },
         echo: false,
+        status_every: 1,
     };
     let mut recorder = match &a.record {
         Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),

@@ -32,6 +32,9 @@ pub struct Fleet {
     pub start_timeout: Duration,
     /// Authentication and access control of the SIL network (none: open loopback).
     pub security: Option<Security>,
+    /// Each autopilot publishes its `Status` every this many ticks (1 in lockstep
+    /// runs, whose recordings keep every status).
+    pub status_every: u64,
     /// Start `portpilot-onboard echo` (answers every frame at once, no autopilot)
     /// instead of `run`: the bare-link baseline of latency measurements.
     pub echo: bool,
@@ -124,7 +127,8 @@ pub fn run(
         ])
         .arg("--policy")
         .arg(&fleet.policy)
-        .args(["--schedule", &fleet.schedule, "--status-every", "1"])
+        .args(["--schedule", &fleet.schedule])
+        .args(["--status-every", &fleet.status_every.max(1).to_string()])
         .args(&fleet.extra_args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

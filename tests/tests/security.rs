@@ -240,6 +240,7 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
         start_timeout: Duration::from_secs(60),
         security: Some(sec.clone()),
         echo: false,
+        status_every: 1,
     };
 
     // The impostor: vessel 1's valid credentials, forging vessel 0's commands at up to 2 kHz

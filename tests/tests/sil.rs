@@ -58,6 +58,7 @@ fn fleet(policy: &Path) -> Fleet {
         start_timeout: Duration::from_secs(60),
         security: None,
         echo: false,
+        status_every: 1,
     }
 }
 

@@ -10,6 +10,7 @@ pub mod classical;
 pub mod config;
 pub mod curriculum;
 pub mod eval;
+pub mod figure;
 pub mod net;
 pub mod ppo;
 pub mod train;

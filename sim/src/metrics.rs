@@ -33,7 +33,7 @@ use crate::vessel::VesselState;
 use crate::world::{Outcome, Usv, WorldConfig};
 use portpilot_onboard::colreg::Encounter;
 use portpilot_protocol::messages::RADAR_MAX_RANGE_M;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Apparent course alteration, degrees (published thresholds 10..30 deg; COLREG Rule 8
 /// asks for an alteration "large enough to be readily apparent").
@@ -201,7 +201,7 @@ impl UsvEpisode {
 }
 
 /// Aggregate of many USV-episodes: the evaluation JSON.
-#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Summary {
     /// USV-episodes.
     pub episodes: u64,

@@ -3,9 +3,12 @@
 //! fsynced; every file carries a CRC-32C so a torn or corrupt one is detected and the
 //! previous checkpoint used instead.
 //!
-//! Layout: `magic "PPCK" | version u32 | json_len u64 | json | n_f32 u64 | f32 LE data |
+//! Layout (version 2): `magic "PPCK" | version u32 | json_len u64 | json | nets u64 |
+//! per network: (n_params u64 | adam_step u64 | params, Adam m, Adam v as f32 LE) |
 //! crc32c u32` (the CRC covers everything before it). The JSON holds the configuration,
-//! counters and curriculum; the data are params, Adam `m`, Adam `v`, concatenated.
+//! counters and curriculum; one shared network is `nets = 1`, individual policies one
+//! entry per USV slot in slot order. Version 1 (one network: `json | n_f32 u64 |
+//! n_params u64 | params, m, v`, its Adam step in the JSON) is still read.
 //!
 //! The RNG needs no state of its own: every rollout and every update derives its
 //! generator from the run seed and the update index, so a resumed run draws exactly
@@ -20,7 +23,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 4] = b"PPCK";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
+/// The single-network layout before individual policies existed.
+const VERSION_1: u32 = 1;
 /// Checkpoints kept on disk (the newest and its predecessor).
 pub const KEEP: usize = 2;
 
@@ -35,7 +40,7 @@ pub struct RunState {
     pub steps: u64,
     /// Episodes finished.
     pub episodes: u64,
-    /// Adam step counter.
+    /// Adam step counter (of network 0; every network's is in [`NetState::adam_step`]).
     pub adam_step: u64,
     /// Curriculum.
     pub scheduler: Scheduler,
@@ -45,17 +50,26 @@ pub struct RunState {
     pub elapsed_s: f64,
 }
 
-/// A loaded checkpoint.
+/// One network's weights and optimiser state.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Checkpoint {
-    /// Counters and curriculum.
-    pub state: RunState,
+pub struct NetState {
     /// Parameters.
     pub params: Vec<f32>,
     /// Adam first moments.
     pub adam_m: Vec<f32>,
     /// Adam second moments.
     pub adam_v: Vec<f32>,
+    /// Adam steps taken.
+    pub adam_step: u64,
+}
+
+/// A loaded checkpoint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checkpoint {
+    /// Counters and curriculum.
+    pub state: RunState,
+    /// Every network, in slot order (one when shared).
+    pub nets: Vec<NetState>,
 }
 
 /// Why a checkpoint could not be read.
@@ -82,23 +96,30 @@ impl Checkpoint {
     /// The file's bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
         let json = serde_json::to_vec(&self.state).unwrap_or_default();
-        let n = self.params.len() + self.adam_m.len() + self.adam_v.len();
-        let mut b = Vec::with_capacity(24 + json.len() + 4 * n);
+        let n: usize = self
+            .nets
+            .iter()
+            .map(|k| k.params.len() + k.adam_m.len() + k.adam_v.len())
+            .sum();
+        let mut b = Vec::with_capacity(28 + json.len() + 16 * self.nets.len() + 4 * n);
         b.extend_from_slice(MAGIC);
         b.extend_from_slice(&VERSION.to_le_bytes());
         b.extend_from_slice(&(json.len() as u64).to_le_bytes());
         b.extend_from_slice(&json);
-        b.extend_from_slice(&(n as u64).to_le_bytes());
-        b.extend_from_slice(&(self.params.len() as u64).to_le_bytes());
-        for v in self.params.iter().chain(&self.adam_m).chain(&self.adam_v) {
-            b.extend_from_slice(&v.to_le_bytes());
+        b.extend_from_slice(&(self.nets.len() as u64).to_le_bytes());
+        for k in &self.nets {
+            b.extend_from_slice(&(k.params.len() as u64).to_le_bytes());
+            b.extend_from_slice(&k.adam_step.to_le_bytes());
+            for v in k.params.iter().chain(&k.adam_m).chain(&k.adam_v) {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
         }
         let crc = crc32c(&b);
         b.extend_from_slice(&crc.to_le_bytes());
         b
     }
 
-    /// Parses and verifies a file's bytes.
+    /// Parses and verifies a file's bytes (version 2, or a version-1 single network).
     pub fn from_bytes(b: &[u8]) -> Result<Self, CheckpointError> {
         let bad = CheckpointError::Corrupt;
         if b.len() < 32 || &b[..4] != MAGIC {
@@ -117,31 +138,65 @@ impl Checkpoint {
             body.get(o..o + 8)
                 .map(|s| u64::from_le_bytes(s.try_into().unwrap_or_default()))
         };
-        if u32_at(4) != Some(VERSION) {
+        let version = u32_at(4).ok_or(bad("short"))?;
+        if version != VERSION && version != VERSION_1 {
             return Err(bad("unknown version"));
         }
         let jl = u64_at(8).ok_or(bad("short"))? as usize;
-        let json = body.get(16..16 + jl).ok_or(bad("short"))?;
+        let json = body
+            .get(16..16usize.saturating_add(jl))
+            .ok_or(bad("short"))?;
         let state: RunState =
             serde_json::from_slice(json).map_err(|_| bad("state does not parse"))?;
         let o = 16 + jl;
-        let n = u64_at(o).ok_or(bad("short"))? as usize;
-        let np = u64_at(o + 8).ok_or(bad("short"))? as usize;
-        let data = body.get(o + 16..).ok_or(bad("short"))?;
-        if data.len() != 4 * n || np > n || !(n - np).is_multiple_of(2) {
+        let floats = |data: &[u8]| -> Vec<f32> {
+            data.chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()
+        };
+        if version == VERSION_1 {
+            let n = u64_at(o).ok_or(bad("short"))? as usize;
+            let np = u64_at(o + 8).ok_or(bad("short"))? as usize;
+            let data = body.get(o + 16..).ok_or(bad("short"))?;
+            if data.len() != 4 * n || np > n || !(n - np).is_multiple_of(2) {
+                return Err(bad("data length"));
+            }
+            let vals = floats(data);
+            let nm = (n - np) / 2;
+            let net = NetState {
+                params: vals[..np].to_vec(),
+                adam_m: vals[np..np + nm].to_vec(),
+                adam_v: vals[np + nm..].to_vec(),
+                adam_step: state.adam_step,
+            };
+            return Ok(Self {
+                state,
+                nets: vec![net],
+            });
+        }
+        let count = u64_at(o).ok_or(bad("short"))?;
+        let mut at = o + 8;
+        let mut nets = Vec::new();
+        for _ in 0..count {
+            let np = u64_at(at).ok_or(bad("short"))? as usize;
+            let adam_step = u64_at(at + 8).ok_or(bad("short"))?;
+            let len = np.checked_mul(12).ok_or(bad("data length"))?;
+            let data = body
+                .get(at + 16..(at + 16).saturating_add(len))
+                .ok_or(bad("data length"))?;
+            let vals = floats(data);
+            nets.push(NetState {
+                params: vals[..np].to_vec(),
+                adam_m: vals[np..2 * np].to_vec(),
+                adam_v: vals[2 * np..].to_vec(),
+                adam_step,
+            });
+            at += 16 + len;
+        }
+        if at != body.len() || nets.is_empty() {
             return Err(bad("data length"));
         }
-        let vals: Vec<f32> = data
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
-        let nm = (n - np) / 2;
-        Ok(Self {
-            state,
-            params: vals[..np].to_vec(),
-            adam_m: vals[np..np + nm].to_vec(),
-            adam_v: vals[np + nm..].to_vec(),
-        })
+        Ok(Self { state, nets })
     }
 }
 
@@ -221,10 +276,60 @@ mod tests {
                 transitions: vec![(3, 122_880, "1b".into(), "proficient".into())],
                 elapsed_s: 12.5,
             },
-            params: vec![1.0, -2.5, 3.25],
-            adam_m: vec![0.1, 0.2, 0.3],
-            adam_v: vec![0.01, 0.02, 0.03],
+            nets: vec![NetState {
+                params: vec![1.0, -2.5, 3.25],
+                adam_m: vec![0.1, 0.2, 0.3],
+                adam_v: vec![0.01, 0.02, 0.03],
+                adam_step: updates * 60,
+            }],
         }
+    }
+
+    /// A version-1 file (one network), as written before individual policies.
+    fn version_1_bytes(json: &[u8], k: &NetState) -> Vec<u8> {
+        let n = k.params.len() * 3;
+        let mut b = Vec::new();
+        b.extend_from_slice(MAGIC);
+        b.extend_from_slice(&VERSION_1.to_le_bytes());
+        b.extend_from_slice(&(json.len() as u64).to_le_bytes());
+        b.extend_from_slice(json);
+        b.extend_from_slice(&(n as u64).to_le_bytes());
+        b.extend_from_slice(&(k.params.len() as u64).to_le_bytes());
+        for v in k.params.iter().chain(&k.adam_m).chain(&k.adam_v) {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        let crc = crc32c(&b);
+        b.extend_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    #[test]
+    fn version_1_single_network_checkpoints_still_load() {
+        let ck = sample(4);
+        let mut json: serde_json::Value = serde_json::to_value(&ck.state).unwrap();
+        // A version-1 run state knows nothing of policy sharing: it reads as shared.
+        json["config"]
+            .as_object_mut()
+            .unwrap()
+            .remove("policy_sharing");
+        let json = serde_json::to_vec(&json).unwrap();
+        let b = version_1_bytes(&json, &ck.nets[0]);
+        assert_eq!(Checkpoint::from_bytes(&b).unwrap(), ck);
+    }
+
+    #[test]
+    fn several_networks_round_trip_each_with_its_own_optimiser_state() {
+        let mut ck = sample(7);
+        ck.state.config.policy_sharing = crate::config::PolicySharing::Individual;
+        ck.nets.push(NetState {
+            params: vec![4.0, 5.0, 6.0],
+            adam_m: vec![0.4, 0.5, 0.6],
+            adam_v: vec![0.04, 0.05, 0.06],
+            adam_step: 17,
+        });
+        let b = ck.to_bytes();
+        assert_eq!(Checkpoint::from_bytes(&b).unwrap(), ck);
+        assert!(Checkpoint::from_bytes(&b[..b.len() - 13]).is_err());
     }
 
     #[test]

@@ -18,6 +18,21 @@ pub enum Curriculum {
     Fixed,
 }
 
+/// Whether the USVs share one network (the proposed method) or each slot has its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicySharing {
+    /// One network drives every USV of every world and learns from all of them.
+    #[default]
+    Shared,
+    /// Individual-policy ablation: one network per USV slot; slot `i` of every world is
+    /// driven by network `i` and only its experience updates that network (with its own
+    /// Adam state). There are as many networks as the most USVs of any stage the run
+    /// trains on ([`TrainConfig::networks`]); in a stage with fewer USVs the networks of
+    /// the absent slots wait (stages 1a, 1b train network 0 only).
+    Individual,
+}
+
 /// Hyperparameters of a training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -68,6 +83,8 @@ pub struct TrainConfig {
     pub threads: usize,
     /// Curriculum mode.
     pub curriculum: Curriculum,
+    /// One shared network (the proposed method) or one network per USV slot.
+    pub policy_sharing: PolicySharing,
     /// The stage of `Curriculum::None` / `Curriculum::Fixed` (name, e.g. `"3"`).
     pub fixed_stage: String,
     /// Success rate over the last `advance_window` episodes that advances a stage. Paper: 0.8.
@@ -112,6 +129,7 @@ impl Default for TrainConfig {
             init_log_std: -0.5,
             threads: 2,
             curriculum: Curriculum::Staged,
+            policy_sharing: PolicySharing::Shared,
             fixed_stage: "3".to_string(),
             advance_success: 0.8,
             advance_window: 100,
@@ -179,6 +197,34 @@ impl TrainConfig {
             )));
         }
         Ok(())
+    }
+
+    /// The stages the run trains on, in order (the curriculum's, or the one fixed stage).
+    pub fn stages(&self) -> Vec<String> {
+        match self.curriculum {
+            Curriculum::Staged => portpilot_sim::stage::CURRICULUM
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            Curriculum::None | Curriculum::Fixed => vec![self.fixed_stage.clone()],
+        }
+    }
+
+    /// Networks the run trains: 1 when shared; with individual policies, the most USVs
+    /// of any stage it trains on (1a, 1b: 1; 2a, 2b: 2; 3: 4), rehearsed stages being
+    /// curriculum stages too.
+    pub fn networks(&self) -> usize {
+        match self.policy_sharing {
+            PolicySharing::Shared => 1,
+            PolicySharing::Individual => self
+                .stages()
+                .iter()
+                .filter_map(|n| portpilot_sim::stage::by_name(n))
+                .map(|s| s.usvs)
+                .max()
+                .unwrap_or(1)
+                .max(1),
+        }
     }
 
     /// The network architecture of this configuration.

@@ -2,7 +2,7 @@
 //! advancing when the success rate over the last `window` episodes of the current stage
 //! reaches the threshold, or when the stage's episode budget runs out.
 
-use crate::config::{Curriculum, TrainConfig};
+use crate::config::TrainConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -40,13 +40,7 @@ pub enum AdvanceReason {
 impl Scheduler {
     /// The scheduler of a configuration.
     pub fn new(cfg: &TrainConfig) -> Self {
-        let stages: Vec<String> = match cfg.curriculum {
-            Curriculum::Staged => portpilot_sim::stage::CURRICULUM
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
-            Curriculum::None | Curriculum::Fixed => vec![cfg.fixed_stage.clone()],
-        };
+        let stages = cfg.stages();
         Self {
             stages,
             current: 0,

@@ -3,16 +3,25 @@
 //!
 //! Any controller that implements [`Pilot`] is evaluated by [`evaluate_pilot`] on exactly
 //! the same episodes and metrics: the learned policy ([`LstmPilot`], the mean action,
-//! through [`evaluate`]) and the classical baselines of [`crate::classical`].
+//! through [`evaluate`]), the individual-policy ablation ([`IndividualPilot`]), the
+//! feed-forward baselines (plain PPO, SAC, DDPG:
+//! [`crate::baselines::TrainedActor`]) and the classical baselines of
+//! [`crate::classical`]. [`Artefact`] / [`load_pilot`] turn any trained method's file
+//! into its pilot.
 //!
 //! The episode set is `portpilot_sim::plan::EvalPlan`'s: `n_envs` worlds x `quota`
 //! episodes each, seeded from the evaluation seed's own stream (`SALT_EVAL`), which
 //! training never draws from. Every world runs exactly its quota, so the set does not
 //! favour short episodes; the SIL simulator node runs the same plan.
 
+use crate::baselines::{ActorFile, TrainedActor};
+use crate::config::PolicySharing;
 use crate::net::{ParamArena, StepWorkspace};
+use crate::sharing::{PartitionedStep, SlotPartition};
+use crate::train::{SLOTS_FORMAT, SlotsManifest};
+use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
-use portpilot_protocol::policy::Policy;
+use portpilot_protocol::policy::{Expect, Policy};
 use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM, SensorFrame, WireMessage};
 use portpilot_sim::batch::Batch;
 use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
@@ -20,6 +29,7 @@ use portpilot_sim::plan::EvalPlan;
 use portpilot_sim::scenario::Scenario;
 use portpilot_sim::stage::Stage;
 use portpilot_sim::world::WorldConfig;
+use std::path::Path;
 use std::sync::Arc;
 
 pub use portpilot_sim::plan::SALT_EVAL;
@@ -36,7 +46,8 @@ pub enum Source {
 }
 
 impl Source {
-    fn usvs(&self) -> usize {
+    /// USVs per world.
+    pub fn usvs(&self) -> usize {
         match self {
             Self::Stage(s) => s.usvs,
             Self::Scenario(s) => s.usvs.len(),
@@ -74,6 +85,24 @@ pub trait Pilot {
     /// normalised actions. Default `false`.
     fn physical(&self) -> bool {
         false
+    }
+}
+
+impl<P: Pilot + ?Sized> Pilot for Box<P> {
+    fn action_spec(&self) -> ActionSpec {
+        (**self).action_spec()
+    }
+
+    fn reset(&mut self, agent: usize) {
+        (**self).reset(agent);
+    }
+
+    fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
+        (**self).act(input, actions);
+    }
+
+    fn physical(&self) -> bool {
+        (**self).physical()
     }
 }
 
@@ -204,6 +233,171 @@ impl Pilot for LstmPilot {
         );
         actions[..n * ACTION_DIM].copy_from_slice(mean);
     }
+}
+
+/// The individual-policy ablation as a [`Pilot`]: network `i` drives USV `i` of every
+/// world (`i mod networks` in worlds with more USVs than networks), the mean action, one
+/// recurrent state per slot zeroed at each episode start.
+pub struct IndividualPilot {
+    nets: Vec<ParamArena>,
+    spec: ActionSpec,
+    step: PartitionedStep,
+    /// Hidden state, `[agents, H]`.
+    h: Vec<f32>,
+    /// Cell state, `[agents, H]`.
+    c: Vec<f32>,
+    agents: usize,
+}
+
+impl IndividualPilot {
+    /// The slots' networks (`policies[i]` for USV `i`) for `agents` slots of worlds with
+    /// `usvs` USVs, every recurrent state zero.
+    pub fn new(policies: &[Policy], agents: usize, usvs: usize) -> anyhow::Result<Self> {
+        let first = policies.first().context("no slot policy")?;
+        anyhow::ensure!(
+            policies
+                .iter()
+                .all(|p| p.arch == first.arch && p.action == first.action),
+            "the slot policies differ in architecture or action scaling"
+        );
+        let nets = policies
+            .iter()
+            .map(ParamArena::from_policy)
+            .collect::<Result<Vec<_>, _>>()?;
+        let d = nets[0].dims();
+        let usvs = usvs.max(1);
+        let part = SlotPartition::new(PolicySharing::Individual, nets.len(), agents / usvs, usvs);
+        anyhow::ensure!(
+            part.agents() == agents,
+            "{agents} slots are not whole worlds of {usvs} USVs"
+        );
+        Ok(Self {
+            step: PartitionedStep::new(d, part),
+            h: vec![0.0; agents * d.h],
+            c: vec![0.0; agents * d.h],
+            spec: first.action,
+            nets,
+            agents,
+        })
+    }
+}
+
+impl Pilot for IndividualPilot {
+    fn action_spec(&self) -> ActionSpec {
+        self.spec
+    }
+
+    fn reset(&mut self, agent: usize) {
+        let hd = self.nets[0].dims().h;
+        if let Some(h) = self.h.get_mut(agent * hd..(agent + 1) * hd) {
+            h.fill(0.0);
+        }
+        if let Some(c) = self.c.get_mut(agent * hd..(agent + 1) * hd) {
+            c.fill(0.0);
+        }
+    }
+
+    fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
+        let n = self.agents;
+        let (mean, _) = self.step.step(
+            &self.nets,
+            &input.obs[..n * OBS_DIM],
+            &mut self.h,
+            &mut self.c,
+        );
+        actions[..n * ACTION_DIM].copy_from_slice(mean);
+    }
+}
+
+/// A trained method's file, loaded: what [`Artefact::pilot`] evaluates.
+#[derive(Debug, Clone)]
+pub enum Artefact {
+    /// A policy file (the proposed method and its shared ablations): [`LstmPilot`].
+    Policy(Policy),
+    /// An individual-policy manifest's slot policies, in slot order: [`IndividualPilot`].
+    Individual(Vec<Policy>),
+    /// A feed-forward baseline's actor file (plain PPO, SAC, DDPG): [`TrainedActor`].
+    Actor(Box<ActorFile>),
+}
+
+impl Artefact {
+    /// Reads `path`, recognising its kind by content: an actor file (magic `PPMA`), an
+    /// individual-policy manifest (JSON, [`SlotsManifest`]; its slot files are read from
+    /// the manifest's directory), or else a policy file. Every file is fully validated.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        if ActorFile::sniff(&bytes) {
+            let f = ActorFile::from_bytes(&bytes)
+                .with_context(|| format!("loading actor {}", path.display()))?;
+            return Ok(Self::Actor(Box::new(f)));
+        }
+        if bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'{') {
+            let m: SlotsManifest = serde_json::from_slice(&bytes)
+                .with_context(|| format!("{} is not a slot-policy manifest", path.display()))?;
+            anyhow::ensure!(
+                m.format == SLOTS_FORMAT,
+                "{}: unknown manifest format `{}`",
+                path.display(),
+                m.format
+            );
+            anyhow::ensure!(!m.slots.is_empty(), "{}: no slot policies", path.display());
+            let dir = path.parent().unwrap_or(Path::new("."));
+            let policies = m
+                .slots
+                .iter()
+                .map(|f| read_policy(&dir.join(f)))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            return Ok(Self::Individual(policies));
+        }
+        Ok(Self::Policy(
+            Policy::from_bytes(&bytes, &Expect::default())
+                .with_context(|| format!("loading policy {}", path.display()))?,
+        ))
+    }
+
+    /// The pilot of this artefact for `agents` slots of worlds with `usvs` USVs.
+    pub fn pilot(&self, agents: usize, usvs: usize) -> anyhow::Result<Box<dyn Pilot>> {
+        Ok(match self {
+            Self::Policy(p) => Box::new(LstmPilot::new(p, agents)?),
+            Self::Individual(ps) => Box::new(IndividualPilot::new(ps, agents, usvs)?),
+            Self::Actor(f) => Box::new(f.actor.clone()),
+        })
+    }
+
+    /// The deterministic feed-forward actor, if this is one.
+    pub fn actor(&self) -> Option<&TrainedActor> {
+        match self {
+            Self::Actor(f) => Some(&f.actor),
+            _ => None,
+        }
+    }
+}
+
+fn read_policy(path: &Path) -> anyhow::Result<Policy> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    Policy::from_bytes(&bytes, &Expect::default())
+        .with_context(|| format!("loading policy {}", path.display()))
+}
+
+/// Loads any trained method's file ([`Artefact::load`]) as the pilot of `agents` slots of
+/// worlds with `usvs` USVs: `evaluate_pilot(|n| load_pilot(path, n, src.usvs()), ..)`.
+pub fn load_pilot(path: &Path, agents: usize, usvs: usize) -> anyhow::Result<Box<dyn Pilot>> {
+    Artefact::load(path)?.pilot(agents, usvs)
+}
+
+/// Evaluates any trained method's file ([`Artefact::load`], read once) with
+/// [`evaluate_pilot`]: the same episodes for every method.
+pub fn evaluate_artefact(
+    path: &Path,
+    src: &Source,
+    episodes: usize,
+    seed: u64,
+    threads: usize,
+    cfg: &WorldConfig,
+) -> anyhow::Result<(Summary, Vec<UsvEpisode>)> {
+    let art = Artefact::load(path)?;
+    let usvs = src.usvs();
+    evaluate_pilot(|n| art.pilot(n, usvs), src, episodes, seed, threads, cfg)
 }
 
 /// Agent slots, worlds and per-world episode quota of an evaluation of `episodes`

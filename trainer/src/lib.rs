@@ -13,4 +13,6 @@ pub mod eval;
 pub mod figure;
 pub mod net;
 pub mod ppo;
+pub mod sharing;
+pub mod study;
 pub mod train;

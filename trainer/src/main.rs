@@ -1,18 +1,24 @@
-//! `portpilot-trainer`: train the shared recurrent PPO policy over the curriculum, and
-//! evaluate policies.
+//! `portpilot-trainer`: train the shared recurrent PPO policy over the curriculum (or an
+//! ablation of it), train the comparison baselines, and evaluate any of them.
 //!
 //! ```text
 //! portpilot-trainer train [--config F] [--out DIR] [--seed N] [--total-steps N] [--resume]
+//! portpilot-trainer baseline --algo ppo|sac|ddpg [--config F] [--out DIR] [--seed N] [--total-steps N]
+//! portpilot-trainer study [--config F] [--out DIR] [--quick] [--method ID]...
 //! portpilot-trainer eval --policy F (--stage S | --scenario FILE) --episodes N --seed S --json
 //! portpilot-trainer eval --controller vo (--stage S | --scenario FILE) --episodes N --seed S --json
 //! ```
+//!
+//! `eval --policy` takes any trained method's file: a policy file, an individual-policy
+//! manifest (`policy.slots.json`) or a baseline's actor file (`actor.ppma`).
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use portpilot_protocol::policy::{Expect, Policy};
+use portpilot_trainer::baselines::runner::{self, Algo, BaselineConfig};
 use portpilot_trainer::classical::{Controller, GoalSeeker, VoParams, VoPilot};
 use portpilot_trainer::config::TrainConfig;
-use portpilot_trainer::eval::{OnboardPilot, Source, evaluate, evaluate_pilot};
+use portpilot_trainer::eval::{OnboardPilot, Source, evaluate_artefact, evaluate_pilot};
+use portpilot_trainer::study::{Study, StudyConfig};
 use portpilot_trainer::train::{Run, RunOptions};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -50,10 +56,48 @@ enum Cmd {
         #[arg(long)]
         max_updates: Option<u64>,
     },
-    /// Evaluates a policy deterministically (mean action), or a classical controller, and
-    /// prints the metrics.
+    /// Trains every method and ablation over several seeds, evaluates them on the
+    /// held-out suites and writes OUT/report.md with CSVs and figures; resumable (run it
+    /// again with the same settings to continue).
+    Study {
+        /// TOML study configuration (seeds, total_steps, eval_episodes, eval_seed,
+        /// threads, methods, quick).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory.
+        #[arg(long, default_value = "runs/study")]
+        out: PathBuf,
+        /// Toy budgets that exercise the whole pipeline in about a minute.
+        #[arg(long, conflicts_with = "config")]
+        quick: bool,
+        /// Only these methods (repeatable; default: all).
+        #[arg(long = "method")]
+        methods: Vec<String>,
+    },
+    /// Trains a comparison baseline (plain PPO, SAC or DDPG) and writes its actor
+    /// (`actor.ppma`), `metrics.csv` and `summary.json` (last) to OUT.
+    Baseline {
+        /// Algorithm: `ppo` (feed-forward, no curriculum), `sac` or `ddpg`.
+        #[arg(long)]
+        algo: String,
+        /// TOML configuration of that algorithm (every field optional).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output directory (default `runs/<algo>`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Seed (overrides the configuration's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Agent steps (overrides the configuration's).
+        #[arg(long)]
+        total_steps: Option<u64>,
+    },
+    /// Evaluates a trained method deterministically (mean action), or a classical
+    /// controller, and prints the metrics.
     Eval {
-        /// Policy file.
+        /// A trained method's file: policy file, individual-policy manifest
+        /// (`policy.slots.json`) or baseline actor file (`actor.ppma`).
         #[arg(
             long,
             required_unless_present = "controller",
@@ -148,6 +192,81 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Cmd::Study {
+            config,
+            out,
+            quick,
+            methods,
+        } => {
+            let mut cfg = match (&config, quick) {
+                (Some(p), _) => {
+                    let s = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    StudyConfig::from_toml_str(&s).with_context(|| format!("in {}", p.display()))?
+                }
+                (None, true) => StudyConfig::quick(),
+                (None, false) => StudyConfig::default(),
+            };
+            if !methods.is_empty() {
+                cfg.methods = methods;
+            }
+            let report = Study::open(&out, cfg, true)?.run()?;
+            eprintln!("report: {}", report.display());
+            Ok(())
+        }
+        Cmd::Baseline {
+            algo,
+            config,
+            out,
+            seed,
+            total_steps,
+        } => {
+            let a = Algo::by_name(&algo).with_context(|| {
+                format!(
+                    "unknown algorithm `{algo}` (known: {})",
+                    Algo::NAMES.join(", ")
+                )
+            })?;
+            let mut cfg = match &config {
+                Some(p) => {
+                    let s = std::fs::read_to_string(p)
+                        .with_context(|| format!("reading {}", p.display()))?;
+                    BaselineConfig::from_toml(a, &s)
+                        .with_context(|| format!("in {}", p.display()))?
+                }
+                None => BaselineConfig::default_for(a),
+            };
+            if let Some(s) = seed {
+                cfg.set_seed(s);
+            }
+            if let Some(n) = total_steps {
+                cfg.set_total_steps(n);
+            }
+            let out = out.unwrap_or_else(|| PathBuf::from("runs").join(a.name()));
+            let total = cfg.total_steps();
+            let o = runner::train_to_dir(&cfg, &out, &command, &mut |r| {
+                eprintln!(
+                    "{:>9} steps ({:5.1} %) | success {:5.1} % collision {:5.1} % | return {:+.3} | {:.0} steps/s",
+                    r.steps,
+                    100.0 * r.steps as f64 / total.max(1) as f64,
+                    100.0 * r.success_rate,
+                    100.0 * r.collision_rate,
+                    r.mean_episode_reward,
+                    r.steps_per_sec
+                );
+            })?;
+            let s = &o.summary;
+            eprintln!(
+                "{} trained {} steps in {:.1} s ({:.0} steps/s); success {:.1} %; actor {}",
+                s.algo,
+                s.steps,
+                s.wall_s,
+                s.steps_per_sec,
+                100.0 * s.final_success_rate,
+                s.actor
+            );
+            Ok(())
+        }
         Cmd::Eval {
             policy,
             controller,
@@ -193,11 +312,7 @@ fn main() -> Result<()> {
                     )?
                 }
                 (Some(policy), None) => {
-                    let bytes = std::fs::read(&policy)
-                        .with_context(|| format!("reading {}", policy.display()))?;
-                    let p = Policy::from_bytes(&bytes, &Expect::default())
-                        .with_context(|| format!("loading {}", policy.display()))?;
-                    evaluate(&p, &src, episodes, seed, threads, &cfg)?
+                    evaluate_artefact(&policy, &src, episodes, seed, threads, &cfg)?
                 }
                 (None, Some(name)) => {
                     let spec = portpilot_protocol::ActionSpec::default();

@@ -73,6 +73,7 @@ mod reference;
 #[cfg(test)]
 mod tests;
 
+pub(crate) use arena::orthogonal;
 pub use arena::{Grads, InitConfig, Layout, ParamArena, Params, TensorId, Views};
 pub use lstm::{
     Cache, Outputs, Sequences, StateGrads, StepWorkspace, backward, forward, reset_state,

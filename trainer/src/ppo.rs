@@ -368,12 +368,45 @@ impl Updater {
         epochs: usize,
         lr: f32,
         max_grad_norm: f32,
+        shuffle: impl FnMut(&mut [usize]),
+    ) -> UpdateStats {
+        let all: Vec<usize> = (0..r.sequences()).collect();
+        self.update_sequences(
+            params,
+            adam,
+            r,
+            &all,
+            cfg,
+            epochs,
+            lr,
+            max_grad_norm,
+            shuffle,
+        )
+    }
+
+    /// [`Updater::update`] over the rollout's sequences `ids` only (each `s = c N + n`,
+    /// see the module's shape legend): the experience of the agent slots one network
+    /// drives. Sequences not listed are never read.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update_sequences(
+        &mut self,
+        params: &mut Params,
+        adam: &mut Adam,
+        r: &Rollout,
+        ids: &[usize],
+        cfg: &LossConfig,
+        epochs: usize,
+        lr: f32,
+        max_grad_norm: f32,
         mut shuffle: impl FnMut(&mut [usize]),
     ) -> UpdateStats {
-        let s = r.sequences();
-        let mut order: Vec<usize> = (0..s).collect();
+        let s = ids.len();
+        let mut order: Vec<usize> = ids.to_vec();
         let mut stats = UpdateStats::default();
         let b = self.mb_seqs.min(s);
+        if b == 0 {
+            return stats;
+        }
         let rows = b * r.l;
         for _ in 0..epochs {
             shuffle(&mut order);

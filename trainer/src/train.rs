@@ -3,18 +3,25 @@
 //! shared network -> GAE -> epochs x minibatches of whole sequences -> log -> curriculum
 //! -> checkpoint.
 //!
+//! The individual-policy ablation (`PolicySharing::Individual`) runs the same iteration
+//! with one network per USV slot ([`crate::sharing`]): slot `i` of every world is driven
+//! by network `i`, and each network is updated, with its own Adam state, on its slots'
+//! sequences only. It writes one policy file per slot (`policy.slot<i>.safetensors`) and
+//! a manifest listing them ([`SLOTS_MANIFEST`]) instead of `policy.safetensors`.
+//!
 //! Every rollout starts from freshly seeded worlds (the seed derives from the run seed
 //! and the update index), and every random draw of an update derives from the same
 //! pair: a run killed after checkpoint `k` and resumed computes exactly what the
 //! uninterrupted run computes after update `k`.
 
 use crate::adam::{Adam, AdamConfig, AdamState};
-use crate::checkpoint::{self, Checkpoint, RunState};
-use crate::config::TrainConfig;
+use crate::checkpoint::{self, Checkpoint, NetState, RunState};
+use crate::config::{PolicySharing, TrainConfig};
 use crate::curriculum::Scheduler;
 use crate::eval::SALT_TRAIN;
-use crate::net::{InitConfig, ParamArena, StepWorkspace, TensorId, gaussian, reset_state};
-use crate::ppo::{LossConfig, Rollout, Updater, compute_gae};
+use crate::net::{InitConfig, ParamArena, TensorId, gaussian, reset_state};
+use crate::ppo::{LossConfig, Rollout, UpdateStats, Updater, compute_gae};
+use crate::sharing::{PartitionedStep, SlotPartition};
 use anyhow::{Context, Result};
 use portpilot_protocol::policy::{Policy, Provenance};
 use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM, ObservationLayout, TICK_PERIOD_NS};
@@ -70,8 +77,11 @@ pub struct RunSummary {
     pub final_collision_rate: f64,
     /// Stage transitions: (update, steps, stage entered, reason).
     pub transitions: Vec<(u64, u64, String, String)>,
-    /// Policy file written.
+    /// Policy file written (individual policies: the manifest of the slots' files).
     pub policy: String,
+    /// Individual policies: the policy file of each slot's network, in slot order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub slot_policies: Vec<String>,
 }
 
 /// Options of a run beyond its configuration.
@@ -106,8 +116,10 @@ fn log_line(verbose: bool, s: &str) {
 pub struct Run {
     cfg: TrainConfig,
     opts: RunOptions,
-    params: ParamArena,
-    adam: Adam,
+    /// The networks: one when shared, one per USV slot with individual policies.
+    nets: Vec<ParamArena>,
+    /// Each network's optimiser.
+    adams: Vec<Adam>,
     state: RunState,
     maps: HashMap<String, Arc<Map>>,
     world: WorldConfig,
@@ -124,8 +136,13 @@ impl Run {
             log_std: cfg.init_log_std,
             ..InitConfig::default()
         };
-        let mut params = ParamArena::init_with(&arch, &init, cfg.seed);
-        let mut adam = Adam::new(params.as_slice().len(), AdamConfig::default());
+        let mut nets: Vec<ParamArena> = (0..cfg.networks())
+            .map(|k| ParamArena::init_with(&arch, &init, net_seed(cfg.seed, k)))
+            .collect();
+        let mut adams: Vec<Adam> = nets
+            .iter()
+            .map(|p| Adam::new(p.as_slice().len(), AdamConfig::default()))
+            .collect();
         let mut state = RunState {
             config: cfg.clone(),
             updates: 0,
@@ -149,18 +166,34 @@ impl Run {
                             p.display()
                         );
                     }
-                    if ck.params.len() != params.as_slice().len() {
+                    if ck.nets.len() != nets.len() {
+                        anyhow::bail!(
+                            "checkpoint {} holds {} network(s), this run trains {}",
+                            p.display(),
+                            ck.nets.len(),
+                            nets.len()
+                        );
+                    }
+                    let n = nets[0].as_slice().len();
+                    if ck
+                        .nets
+                        .iter()
+                        .any(|k| k.params.len() != n || k.adam_m.len() != n || k.adam_v.len() != n)
+                    {
                         anyhow::bail!("checkpoint {} holds another network size", p.display());
                     }
-                    params.as_mut_slice().copy_from_slice(&ck.params);
-                    adam = Adam::from_state(
-                        AdamConfig::default(),
-                        AdamState {
-                            m: ck.adam_m,
-                            v: ck.adam_v,
-                            step: ck.state.adam_step,
-                        },
-                    );
+                    adams.clear();
+                    for (params, k) in nets.iter_mut().zip(ck.nets) {
+                        params.as_mut_slice().copy_from_slice(&k.params);
+                        adams.push(Adam::from_state(
+                            AdamConfig::default(),
+                            AdamState {
+                                m: k.adam_m,
+                                v: k.adam_v,
+                                step: k.adam_step,
+                            },
+                        ));
+                    }
                     log_line(
                         opts.verbose,
                         &format!(
@@ -185,8 +218,8 @@ impl Run {
         Ok(Self {
             cfg,
             opts,
-            params,
-            adam,
+            nets,
+            adams,
             state,
             maps: HashMap::new(),
             world,
@@ -242,9 +275,18 @@ impl Run {
         ))
     }
 
-    /// The current policy as a policy file.
+    /// The current policy as a policy file (individual policies: network 0's).
     pub fn policy(&self) -> Policy {
-        self.params.to_policy(
+        self.policy_of(&self.nets[0])
+    }
+
+    /// Every network's current policy, in slot order (one when shared).
+    pub fn policies(&self) -> Vec<Policy> {
+        self.nets.iter().map(|p| self.policy_of(p)).collect()
+    }
+
+    fn policy_of(&self, params: &ParamArena) -> Policy {
+        params.to_policy(
             TICK_PERIOD_NS,
             ObservationLayout::CURRENT,
             self.spec,
@@ -258,15 +300,20 @@ impl Run {
     }
 
     fn checkpoint(&self) -> Result<()> {
-        let st = self.adam.state.clone();
         let mut state = self.state.clone();
-        state.adam_step = st.step;
-        let ck = Checkpoint {
-            state,
-            params: self.params.as_slice().to_vec(),
-            adam_m: st.m,
-            adam_v: st.v,
-        };
+        state.adam_step = self.adams[0].state.step;
+        let nets = self
+            .nets
+            .iter()
+            .zip(&self.adams)
+            .map(|(p, a)| NetState {
+                params: p.as_slice().to_vec(),
+                adam_m: a.state.m.clone(),
+                adam_v: a.state.v.clone(),
+                adam_step: a.state.step,
+            })
+            .collect();
+        let ck = Checkpoint { state, nets };
         checkpoint::save(&self.opts.out.join("checkpoints"), &ck).context("writing checkpoint")?;
         Ok(())
     }
@@ -307,8 +354,8 @@ impl Run {
         let elapsed0 = self.state.elapsed_s;
         let tty = std::io::stderr().is_terminal();
         let l = self.cfg.seq_len;
-        let d = self.params.dims();
-        let mut current: Option<(String, Batch, Rollout, Updater, StepWorkspace)> = None;
+        let d = self.nets[0].dims();
+        let mut current: Option<StageBuffers> = None;
         let mut finished = Vec::new();
         let mut sitting_updates = 0u64;
         let loss_cfg = LossConfig {
@@ -337,7 +384,7 @@ impl Run {
             };
             // 2. The stage's worlds (rebuilt on a stage change) on this update's seed.
             let stage_name = self.state.scheduler.stage().to_string();
-            if current.as_ref().is_none_or(|c| c.0 != stage_name) {
+            if current.as_ref().is_none_or(|c| c.stage != stage_name) {
                 let st = portpilot_sim::stage::by_name(&stage_name)
                     .with_context(|| format!("unknown stage {stage_name}"))?;
                 let batch = self.batch_for(st)?;
@@ -345,11 +392,35 @@ impl Run {
                 let t = (self.cfg.buffer_size.div_ceil(n)).div_ceil(l) * l;
                 let rollout = Rollout::new(t, n, l, d.h);
                 let mb_seqs = (self.cfg.batch_size / l).max(1);
-                let updater = Updater::new(&self.params, self.cfg.threads, mb_seqs, l);
-                let ws = StepWorkspace::new(d, n);
-                current = Some((stage_name.clone(), batch, rollout, updater, ws));
+                let updater = Updater::new(&self.nets[0], self.cfg.threads, mb_seqs, l);
+                let part = SlotPartition::new(
+                    self.cfg.policy_sharing,
+                    self.nets.len(),
+                    batch.n_envs,
+                    batch.usvs_per_env,
+                );
+                let sequences = (0..part.networks())
+                    .map(|k| part.sequences(k, t / l))
+                    .collect();
+                let step = PartitionedStep::new(d, part);
+                current = Some(StageBuffers {
+                    stage: stage_name.clone(),
+                    batch,
+                    rollout,
+                    updater,
+                    step,
+                    sequences,
+                });
             }
-            let Some((_, batch, r, updater, ws)) = current.as_mut() else {
+            let Some(StageBuffers {
+                batch,
+                rollout: r,
+                updater,
+                step: ws,
+                sequences,
+                ..
+            }) = current.as_mut()
+            else {
                 continue;
             };
             let seed_u = episode_seed(self.cfg.seed ^ SALT_TRAIN, 0, u);
@@ -360,9 +431,14 @@ impl Run {
             let n = r.n;
             let (mut h, mut c) = (vec![0.0f32; n * d.h], vec![0.0f32; n * d.h]);
             let mut actions = vec![0.0f32; n * ACTION_DIM];
-            let log_std = self.params.tensor(TensorId::ActorLogStd).to_vec();
+            let log_stds: Vec<Vec<f32>> = self
+                .nets
+                .iter()
+                .map(|p| p.tensor(TensorId::ActorLogStd).to_vec())
+                .collect();
             let (mut sim_s, mut inf_s) = (0.0f64, 0.0f64);
             let mut reward_sum = 0.0f64;
+            let net_of: Vec<usize> = (0..n).map(|a| ws.partition().net_of(a)).collect();
             for t in 0..r.t {
                 let ti = Instant::now();
                 if t % l == 0 {
@@ -374,12 +450,13 @@ impl Run {
                 let row = t * n;
                 r.obs[row * OBS_DIM..(row + n) * OBS_DIM].copy_from_slice(&batch.obs);
                 r.first[row..row + n].copy_from_slice(&batch.first);
-                let (mean, value) = ws.step(&self.params, &batch.obs, &mut h, &mut c);
+                let (mean, value) = ws.step(&self.nets, &batch.obs, &mut h, &mut c);
                 for a in 0..n {
+                    let log_std = &log_stds[net_of[a]];
                     let m = &mean[a * ACTION_DIM..(a + 1) * ACTION_DIM];
                     let act = &mut actions[a * ACTION_DIM..(a + 1) * ACTION_DIM];
-                    gaussian::sample(m, &log_std, &mut rng, act);
-                    r.logp[row + a] = gaussian::log_prob(act, m, &log_std);
+                    gaussian::sample(m, log_std, &mut rng, act);
+                    r.logp[row + a] = gaussian::log_prob(act, m, log_std);
                     r.values[row + a] = value[a];
                 }
                 r.actions[row * ACTION_DIM..(row + n) * ACTION_DIM].copy_from_slice(&actions);
@@ -401,7 +478,7 @@ impl Run {
             // Bootstrap values of the observation after the last step.
             let ti = Instant::now();
             reset_state(&batch.first, &mut h, &mut c);
-            let (_, value) = ws.step(&self.params, &batch.obs, &mut h, &mut c);
+            let (_, value) = ws.step(&self.nets, &batch.obs, &mut h, &mut c);
             r.last_value.copy_from_slice(value);
             compute_gae(r, self.cfg.gamma, self.cfg.gae_lambda);
             inf_s += ti.elapsed().as_secs_f64();
@@ -418,16 +495,25 @@ impl Run {
             // 3. The update.
             let tu = Instant::now();
             let mut shuffle_rng = Pcg64::seed_from_u64(seed_u ^ 0x5A5A);
-            let stats = updater.update(
-                &mut self.params,
-                &mut self.adam,
-                r,
-                &loss_cfg,
-                self.cfg.epochs,
-                lr,
-                self.cfg.max_grad_norm,
-                |o| o.shuffle(&mut shuffle_rng),
-            );
+            let mut per_net = Vec::with_capacity(self.nets.len());
+            for ((params, adam), ids) in self.nets.iter_mut().zip(&mut self.adams).zip(&*sequences)
+            {
+                if ids.is_empty() {
+                    continue;
+                }
+                per_net.push(updater.update_sequences(
+                    params,
+                    adam,
+                    r,
+                    ids,
+                    &loss_cfg,
+                    self.cfg.epochs,
+                    lr,
+                    self.cfg.max_grad_norm,
+                    |o| o.shuffle(&mut shuffle_rng),
+                ));
+            }
+            let stats = combine(&per_net);
             let upd_s = tu.elapsed().as_secs_f64();
             self.time.simulation_s += sim_s;
             self.time.inference_s += inf_s;
@@ -525,9 +611,7 @@ impl Run {
         }
         self.state.elapsed_s = elapsed0 + sitting.elapsed().as_secs_f64();
         self.checkpoint()?;
-        let policy_path = self.opts.out.join("policy.safetensors");
-        let bytes = self.policy().to_bytes()?;
-        checkpoint::write_atomic(&policy_path, &bytes)?;
+        let (policy_path, slot_policies) = self.write_policies()?;
         let sch = &self.state.scheduler;
         let summary = RunSummary {
             command: self.opts.command.clone(),
@@ -543,6 +627,10 @@ impl Run {
             final_collision_rate: sch.collision_rate(),
             transitions: self.state.transitions.clone(),
             policy: policy_path.display().to_string(),
+            slot_policies: slot_policies
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
         };
         checkpoint::write_atomic(
             &self.opts.out.join("summary.json"),
@@ -551,15 +639,85 @@ impl Run {
         Ok(summary)
     }
 
+    /// Writes the policy file (shared), or each slot's policy file and their manifest
+    /// (individual); returns the path to load and the slots' files.
+    fn write_policies(&self) -> Result<(PathBuf, Vec<PathBuf>)> {
+        if self.cfg.policy_sharing == PolicySharing::Shared {
+            let path = policy_path(&self.opts.out);
+            checkpoint::write_atomic(&path, &self.policy().to_bytes()?)?;
+            return Ok((path, Vec::new()));
+        }
+        let mut files = Vec::with_capacity(self.nets.len());
+        for (k, p) in self.policies().iter().enumerate() {
+            let path = self.opts.out.join(slot_policy_name(k));
+            checkpoint::write_atomic(&path, &p.to_bytes()?)?;
+            files.push(path);
+        }
+        let manifest = SlotsManifest {
+            format: SLOTS_FORMAT.to_string(),
+            slots: (0..self.nets.len()).map(slot_policy_name).collect(),
+        };
+        let path = self.opts.out.join(SLOTS_MANIFEST);
+        checkpoint::write_atomic(&path, serde_json::to_string_pretty(&manifest)?.as_bytes())?;
+        Ok((path, files))
+    }
+
     /// Counters of the run so far.
     pub fn state(&self) -> &RunState {
         &self.state
     }
 
-    /// The parameters.
+    /// The parameters (individual policies: network 0's).
     pub fn params(&self) -> &ParamArena {
-        &self.params
+        &self.nets[0]
     }
+
+    /// Every network's parameters, in slot order (one when shared).
+    pub fn networks(&self) -> &[ParamArena] {
+        &self.nets
+    }
+}
+
+/// The worlds and buffers of the current stage (rebuilt on a stage change).
+struct StageBuffers {
+    stage: String,
+    batch: Batch,
+    rollout: Rollout,
+    updater: Updater,
+    /// The rollout step of the networks over the batch's slots.
+    step: PartitionedStep,
+    /// Each network's rollout sequences (`Rollout` sequence ids).
+    sequences: Vec<Vec<usize>>,
+}
+
+/// Initialisation seed of network `k` (network 0, the shared one, takes the run seed).
+fn net_seed(seed: u64, k: usize) -> u64 {
+    seed.wrapping_add((k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
+/// One update's diagnostics over the networks that were updated: their means, weighted
+/// by minibatches (a single network's as they are).
+fn combine(per_net: &[UpdateStats]) -> UpdateStats {
+    if let [one] = per_net {
+        return *one;
+    }
+    let total: usize = per_net.iter().map(|s| s.minibatches).sum();
+    let mut out = UpdateStats {
+        minibatches: total,
+        ..UpdateStats::default()
+    };
+    let w = |s: &UpdateStats| s.minibatches as f32 / total.max(1) as f32;
+    for s in per_net {
+        let k = w(s);
+        out.grad_norm += k * s.grad_norm;
+        out.loss.pg_loss += k * s.loss.pg_loss;
+        out.loss.v_loss += k * s.loss.v_loss;
+        out.loss.entropy += k * s.loss.entropy;
+        out.loss.approx_kl += k * s.loss.approx_kl;
+        out.loss.clipfrac += k * s.loss.clipfrac;
+        out.loss.n += s.loss.n;
+    }
+    out
 }
 
 /// Stages the last curriculum stage rehearses, in turn.
@@ -568,4 +726,26 @@ const REHEARSED: [&str; 2] = ["2b", "1b"];
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {
     out.join("policy.safetensors")
+}
+
+/// File name of the individual-policy manifest in a run's output directory.
+pub const SLOTS_MANIFEST: &str = "policy.slots.json";
+
+/// The `format` value of an individual-policy manifest.
+pub const SLOTS_FORMAT: &str = "portpilot.individual_policies.v1";
+
+/// File name of slot `k`'s policy in a run's output directory.
+pub fn slot_policy_name(k: usize) -> String {
+    format!("policy.slot{k}.safetensors")
+}
+
+/// The individual-policy manifest: one policy file per USV slot, slot `i` of every
+/// world driven by `slots[i]` (file names relative to the manifest's directory).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlotsManifest {
+    /// Always [`SLOTS_FORMAT`].
+    pub format: String,
+    /// Policy file of each slot's network, in slot order.
+    pub slots: Vec<String>,
 }

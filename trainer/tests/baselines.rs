@@ -1,8 +1,9 @@
-//! The off-policy baselines at the trainer's boundary: the MLP's backward against finite
+//! The baselines at the trainer's boundary: the MLP's backward against finite
 //! differences of an independent f64 forward, the squashed-Gaussian head's backward, the
-//! replay ring's wraparound, seeded determinism, and SAC and DDPG each learning stage
-//! 1a far above a random policy on held-out episodes, and the no-allocation contract of
-//! the MLP kernels and of whole SAC and DDPG gradient steps.
+//! replay ring's wraparound, seeded determinism, SAC, DDPG and plain PPO each learning
+//! stage 1a far above a random policy on held-out episodes (the evaluation every method
+//! shares, `eval::evaluate_pilot`), their outputs written and loaded back as pilots, and
+//! the no-allocation contract of the MLP kernels and of whole SAC and DDPG gradient steps.
 //!
 //! Counting allocations needs a global allocator, which is `unsafe` to implement; counts
 //! are per thread, so other tests running concurrently do not disturb them.
@@ -13,9 +14,12 @@ use portpilot_sim::metrics::Summary;
 use portpilot_sim::world::WorldConfig;
 use portpilot_trainer::baselines::ddpg::{self, DdpgConfig, Noise};
 use portpilot_trainer::baselines::mlp::{Activation, Init, Mlp};
+use portpilot_trainer::baselines::ppo_mlp::{self, PpoMlpConfig};
 use portpilot_trainer::baselines::replay::{Minibatch, Replay};
+use portpilot_trainer::baselines::runner::{self, BaselineConfig};
 use portpilot_trainer::baselines::sac::{self, SacConfig, squashed_backward, squashed_sample};
-use portpilot_trainer::baselines::{BatchPilot, MetricsRow, RandomPilot, evaluate, to_csv};
+use portpilot_trainer::baselines::{MetricsRow, RandomPilot, to_csv};
+use portpilot_trainer::eval::{Pilot, Source, evaluate_pilot, load_pilot};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -373,15 +377,29 @@ fn default_capacities_are_the_documented_parameter_counts() {
     assert_eq!((s.actor, s.critic, s.total), (46_212, 46_081, 138_374));
     let d = DdpgConfig::default().param_counts();
     assert_eq!((d.actor, d.critic, d.total), (45_954, 46_081, 92_035));
+    let p = PpoMlpConfig::default().param_counts();
+    assert_eq!(
+        (p.trunk, p.actor_mean, p.critic, p.total),
+        (45_696, 258, 129, 46_085)
+    );
 }
 
 fn stage_1a() -> &'static portpilot_sim::stage::Stage {
     portpilot_sim::stage::by_name("1a").unwrap()
 }
 
-/// Held-out evaluation on stage 1a: 16 worlds x 4 episodes.
-fn held_out(pilot: &mut dyn BatchPilot) -> Summary {
-    let s = evaluate(pilot, stage_1a(), &WorldConfig::default(), 16, 4, 2, 99).unwrap();
+/// Held-out evaluation on stage 1a: 64 episodes of the evaluation seed stream, the
+/// episodes every method is evaluated on.
+fn held_out<P: Pilot>(pilot: P) -> Summary {
+    let (s, _) = evaluate_pilot(
+        |_| Ok(pilot),
+        &Source::Stage(stage_1a()),
+        64,
+        99,
+        2,
+        &WorldConfig::default(),
+    )
+    .unwrap();
     assert_eq!(s.episodes, 64);
     s
 }
@@ -423,6 +441,26 @@ fn ddpg_small(total_steps: u64, seed: u64) -> DdpgConfig {
     }
 }
 
+fn ppo_small(total_steps: u64, seed: u64) -> PpoMlpConfig {
+    PpoMlpConfig {
+        seed,
+        total_steps,
+        stage: "1a".into(),
+        buffer_size: 8192,
+        batch_size: 1024,
+        epochs: 4,
+        hidden: vec![64, 64],
+        learning_rate: 1e-3,
+        ..PpoMlpConfig::default()
+    }
+}
+
+fn out_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("portpilot-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
 fn print_rows(name: &str, rows: &[MetricsRow]) {
     eprintln!("{name}:\n{}", to_csv(rows));
 }
@@ -430,11 +468,10 @@ fn print_rows(name: &str, rows: &[MetricsRow]) {
 #[test]
 fn sac_learns_stage_1a_far_above_a_random_policy() {
     let t0 = Instant::now();
-    let random = held_out(&mut RandomPilot::new(5)).success_rate;
+    let random = held_out(RandomPilot::new(5)).success_rate;
     let run = sac::run(&sac_small(60_000, 1)).unwrap();
     print_rows("sac", &run.rows);
-    let mut actor = run.actor;
-    let trained = held_out(&mut actor);
+    let trained = held_out(run.actor);
     eprintln!(
         "sac: random {random:.3}, trained {:.3} (collision {:.3}), {:.1} s",
         trained.success_rate,
@@ -451,11 +488,10 @@ fn sac_learns_stage_1a_far_above_a_random_policy() {
 #[test]
 fn ddpg_learns_stage_1a_far_above_a_random_policy() {
     let t0 = Instant::now();
-    let random = held_out(&mut RandomPilot::new(6)).success_rate;
+    let random = held_out(RandomPilot::new(6)).success_rate;
     let run = ddpg::run(&ddpg_small(60_000, 1)).unwrap();
     print_rows("ddpg", &run.rows);
-    let mut actor = run.actor;
-    let trained = held_out(&mut actor);
+    let trained = held_out(run.actor);
     eprintln!(
         "ddpg: random {random:.3}, trained {:.3} (collision {:.3}), {:.1} s",
         trained.success_rate,
@@ -468,6 +504,44 @@ fn ddpg_learns_stage_1a_far_above_a_random_policy() {
         trained.success_rate
     );
 }
+
+/// Plain PPO through the study's entry point: trained into a directory, its actor file
+/// loaded back as a pilot and evaluated on the held-out episodes.
+#[test]
+fn ppo_learns_stage_1a_far_above_a_random_policy() {
+    let t0 = Instant::now();
+    let random = held_out(RandomPilot::new(7)).success_rate;
+    let out = out_dir("ppo-learn");
+    let cfg = BaselineConfig::Ppo(ppo_small(PPO_STEPS, 1));
+    let o = runner::train_to_dir(&cfg, &out, "test", &mut |_| {}).unwrap();
+    print_rows("ppo", &o.rows);
+    let done = runner::finished(&out).expect("a finished run");
+    assert_eq!(
+        (done.steps, &done.actor),
+        (o.summary.steps, &o.summary.actor)
+    );
+    let csv = std::fs::read_to_string(out.join(runner::METRICS_FILE)).unwrap();
+    assert_eq!(csv.lines().count(), o.rows.len() + 1);
+    let pilot = load_pilot(&o.actor_path, 64, 1).unwrap();
+    let trained = held_out(pilot);
+    eprintln!(
+        "ppo: random {random:.3}, trained {:.3} (collision {:.3}), {:.1} s",
+        trained.success_rate,
+        trained.collision_rate,
+        t0.elapsed().as_secs_f64()
+    );
+    assert!(
+        trained.success_rate >= random + 0.5,
+        "held-out success: random {random:.2}, PPO {:.2}",
+        trained.success_rate
+    );
+    // The file holds exactly the trained actor.
+    assert_eq!(held_out(o.actor), trained);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Agent steps of plain PPO's learning test.
+const PPO_STEPS: u64 = 160_000;
 
 #[test]
 fn same_seed_same_metrics_rows_and_actions() {
@@ -504,6 +578,17 @@ fn same_seed_same_metrics_rows_and_actions() {
     let (mut a, mut b) = (ddpg::run(&cfg).unwrap(), ddpg::run(&cfg).unwrap());
     assert_eq!(strip(&a.rows), strip(&b.rows));
     assert_eq!(actions(&mut a.actor), actions(&mut b.actor));
+
+    let mut cfg = ppo_small(4_096, 9);
+    cfg.buffer_size = 2_048;
+    cfg.batch_size = 512;
+    let (mut a, mut b) = (ppo_mlp::run(&cfg).unwrap(), ppo_mlp::run(&cfg).unwrap());
+    assert_eq!(a.rows.len(), 2);
+    assert_eq!(strip(&a.rows), strip(&b.rows));
+    assert_eq!(actions(&mut a.actor), actions(&mut b.actor));
+    cfg.seed = 10;
+    let c = ppo_mlp::run(&cfg).unwrap();
+    assert_ne!(strip(&a.rows), strip(&c.rows), "another seed, another run");
 }
 
 /// Throughput at the default (matched) capacity: run with
@@ -511,6 +596,21 @@ fn same_seed_same_metrics_rows_and_actions() {
 #[test]
 #[ignore = "measurement, not a check"]
 fn throughput_at_matched_capacity() {
+    let ppo = PpoMlpConfig {
+        total_steps: 3 * 40_960,
+        ..PpoMlpConfig::default()
+    };
+    let rows = ppo_mlp::run(&ppo).unwrap().rows;
+    print_rows("ppo (stage 3, the paper's table)", &rows);
+    let last = rows.last().unwrap();
+    eprintln!(
+        "ppo: {} steps in {:.1} s ({:.0} steps/s): collection {:.1} s, updates {:.1} s",
+        last.steps,
+        last.env_seconds + last.update_seconds,
+        last.steps as f64 / (last.env_seconds + last.update_seconds),
+        last.env_seconds,
+        last.update_seconds
+    );
     for algo in ["sac", "ddpg"] {
         let rows = if algo == "sac" {
             let cfg = SacConfig {

@@ -1,12 +1,13 @@
 //! Learning and resumption at the trainer's boundary: a small stage is learned far
 //! above what the untrained policy reaches on held-out episodes, and a run killed
-//! mid-way and resumed ends with the same counters and the same policy.
+//! mid-way and resumed ends with the same counters and the same policy — with one shared
+//! network and with individual policies (one network per USV slot).
 
 use portpilot_protocol::policy::{Expect, Policy};
 use portpilot_sim::world::WorldConfig;
-use portpilot_trainer::config::{Curriculum, TrainConfig};
-use portpilot_trainer::eval::{Source, evaluate};
-use portpilot_trainer::train::{Run, RunOptions};
+use portpilot_trainer::config::{Curriculum, PolicySharing, TrainConfig};
+use portpilot_trainer::eval::{Source, evaluate, evaluate_artefact};
+use portpilot_trainer::train::{Run, RunOptions, SLOTS_MANIFEST, slot_policy_name};
 use std::path::PathBuf;
 
 fn small(total_steps: u64) -> TrainConfig {
@@ -75,25 +76,39 @@ fn stage_1a_is_learned_far_above_the_untrained_policy() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
-#[test]
-fn a_killed_run_resumes_to_the_same_counters_and_policy() {
-    let cfg = small(6 * 8192);
-    let straight = out_dir("straight");
+/// The policy files a finished run in `out` wrote (one, or one per slot).
+fn policies_in(out: &std::path::Path, slots: usize) -> Vec<Policy> {
+    let names: Vec<String> = if slots == 0 {
+        vec!["policy.safetensors".into()]
+    } else {
+        (0..slots).map(slot_policy_name).collect()
+    };
+    names
+        .iter()
+        .map(|n| {
+            let b = std::fs::read(out.join(n)).unwrap();
+            Policy::from_bytes(&b, &Expect::default()).unwrap()
+        })
+        .collect()
+}
+
+/// Runs `cfg` straight through, and killed after 3 updates (checkpoint at 2, the newest
+/// checkpoint torn as a kill mid-write would) then resumed: same counters, same weights.
+fn resumes_to_the_same_run(cfg: &TrainConfig, name: &str, slots: usize) {
+    let straight = out_dir(&format!("straight-{name}"));
     let a = Run::new(cfg.clone(), opts(&straight, false, None))
         .unwrap()
         .run()
         .unwrap();
-    // Stop after 3 updates (checkpoint at 2), as if killed; resume to the end.
-    let killed = out_dir("killed");
+    let killed = out_dir(&format!("killed-{name}"));
     Run::new(cfg.clone(), opts(&killed, false, Some(3)))
         .unwrap()
         .run()
         .unwrap();
-    // The final checkpoint of the interrupted sitting is torn, as a kill mid-write would.
     let newest = portpilot_trainer::checkpoint::list(&killed.join("checkpoints"))[0].clone();
     let b = std::fs::read(&newest).unwrap();
     std::fs::write(&newest, &b[..b.len() / 3]).unwrap();
-    let b = Run::new(cfg, opts(&killed, true, None))
+    let b = Run::new(cfg.clone(), opts(&killed, true, None))
         .unwrap()
         .run()
         .unwrap();
@@ -101,16 +116,82 @@ fn a_killed_run_resumes_to_the_same_counters_and_policy() {
         (a.steps, a.updates, a.episodes),
         (b.steps, b.updates, b.episodes)
     );
-    let pa = std::fs::read(straight.join("policy.safetensors")).unwrap();
-    let pb = std::fs::read(killed.join("policy.safetensors")).unwrap();
-    let (pa, pb) = (
-        Policy::from_bytes(&pa, &Expect::default()).unwrap(),
-        Policy::from_bytes(&pb, &Expect::default()).unwrap(),
-    );
-    assert_eq!(
-        pa.tensors, pb.tensors,
-        "resumed weights differ from the uninterrupted run"
-    );
+    let (pa, pb) = (policies_in(&straight, slots), policies_in(&killed, slots));
+    for (k, (pa, pb)) in pa.iter().zip(&pb).enumerate() {
+        assert_eq!(
+            pa.tensors, pb.tensors,
+            "network {k}: resumed weights differ from the uninterrupted run"
+        );
+    }
     let _ = std::fs::remove_dir_all(&straight);
     let _ = std::fs::remove_dir_all(&killed);
+}
+
+#[test]
+fn a_killed_run_resumes_to_the_same_counters_and_policy() {
+    resumes_to_the_same_run(&small(6 * 8192), "shared", 0);
+}
+
+/// Individual policies on stage 2a (two USVs per world): two networks.
+fn individual(total_steps: u64) -> TrainConfig {
+    TrainConfig {
+        policy_sharing: PolicySharing::Individual,
+        fixed_stage: "2a".into(),
+        ..small(total_steps)
+    }
+}
+
+#[test]
+fn a_killed_individual_policy_run_resumes_every_network() {
+    resumes_to_the_same_run(&individual(4 * 8192), "individual", 2);
+}
+
+#[test]
+fn individual_policies_train_one_network_per_slot_and_evaluate_slot_by_slot() {
+    let out = out_dir("individual");
+    let cfg = individual(2 * 8192);
+    assert_eq!(cfg.networks(), 2);
+    let untrained = Run::new(cfg.clone(), opts(&out, false, None)).unwrap();
+    let init: Vec<Vec<f32>> = untrained
+        .networks()
+        .iter()
+        .map(|p| p.as_slice().to_vec())
+        .collect();
+    let mut run = Run::new(cfg, opts(&out, false, None)).unwrap();
+    let s = run.run().unwrap();
+    let nets = run.networks();
+    assert_eq!(nets.len(), 2);
+    assert_ne!(
+        nets[0].as_slice(),
+        nets[1].as_slice(),
+        "the slots' networks differ"
+    );
+    for (k, p) in nets.iter().enumerate() {
+        assert_ne!(
+            p.as_slice(),
+            init[k].as_slice(),
+            "network {k} was never updated"
+        );
+    }
+    // One file per slot, a manifest, no shared policy file.
+    assert_eq!(s.slot_policies.len(), 2);
+    assert!(s.policy.ends_with(SLOTS_MANIFEST));
+    assert!(!out.join("policy.safetensors").exists());
+    let files = policies_in(&out, 2);
+    for (f, p) in files.iter().zip(run.policies()) {
+        assert_eq!(f.tensors, p.tensors);
+    }
+    // The manifest evaluates slot by slot on the shared held-out episodes.
+    let st = portpilot_sim::stage::by_name("2a").unwrap();
+    let (summary, _) = evaluate_artefact(
+        &out.join(SLOTS_MANIFEST),
+        &Source::Stage(st),
+        8,
+        99,
+        2,
+        &WorldConfig::default(),
+    )
+    .unwrap();
+    assert_eq!(summary.episodes, 8);
+    let _ = std::fs::remove_dir_all(&out);
 }

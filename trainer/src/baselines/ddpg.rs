@@ -468,9 +468,21 @@ pub struct DdpgRun {
 ///
 /// If the configuration is unusable, a stage is unknown or its map does not load.
 pub fn run(cfg: &DdpgConfig) -> Result<DdpgRun, BaselineError> {
+    run_with(cfg, &mut |_| {})
+}
+
+/// [`run`], calling `on_row` with every metrics row as it is logged (progress).
+///
+/// # Errors
+///
+/// As [`run`].
+pub fn run_with(
+    cfg: &DdpgConfig,
+    on_row: &mut dyn FnMut(&MetricsRow),
+) -> Result<DdpgRun, BaselineError> {
     let mut ddpg = Ddpg::new(cfg)?;
     let mut warmup = Pcg64::seed_from_u64(cfg.seed ^ 0x3A3A_0002);
-    let rows = super::train(cfg.settings(), &mut ddpg, &mut warmup)?;
+    let rows = super::train(cfg.settings(), &mut ddpg, &mut warmup, on_row)?;
     Ok(DdpgRun {
         actor: ddpg.trained_actor(),
         rows,

@@ -19,6 +19,7 @@
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
+use portpilot_protocol::mathf::tanh;
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
@@ -30,7 +31,8 @@ pub enum Activation {
     /// `max(0, x)` (the SAC and TD3/DDPG reference implementations' choice).
     #[default]
     Relu,
-    /// `tanh(x)`.
+    /// `tanh(x)`, the workspace's branch-free `portpilot_protocol::mathf::tanh`
+    /// (absolute error < 3e-7; a libm `tanh` would cost more than the matrix products).
     Tanh,
 }
 
@@ -194,6 +196,11 @@ impl Mlp {
         &self.sizes
     }
 
+    /// The hidden-layer nonlinearity.
+    pub fn activation(&self) -> Activation {
+        self.act
+    }
+
     /// Input width `D_0`.
     pub fn input_dim(&self) -> usize {
         self.sizes[0]
@@ -274,7 +281,7 @@ impl Mlp {
             if l + 1 < layers {
                 match self.act {
                     Activation::Relu => y.iter_mut().for_each(|v| *v = v.max(0.0)),
-                    Activation::Tanh => y.iter_mut().for_each(|v| *v = v.tanh()),
+                    Activation::Tanh => y.iter_mut().for_each(|v| *v = tanh(*v)),
                 }
             }
         }

@@ -1,6 +1,10 @@
-//! The off-policy baselines the paper compares against: SAC ([`sac`]) and DDPG
-//! ([`ddpg`]) with feed-forward MLPs ([`mlp`]) and a replay buffer ([`replay`]), on the
-//! same batch simulator, observation, action space and reward as the recurrent PPO.
+//! The baselines the paper compares against: the off-policy SAC ([`sac`]) and DDPG
+//! ([`ddpg`]) with feed-forward MLPs ([`mlp`]) and a replay buffer ([`replay`]), and
+//! plain PPO ([`ppo_mlp`]: feed-forward actor-critic, no curriculum), on the same batch
+//! simulator, observation, action space and reward as the recurrent PPO. [`runner`]
+//! trains any of them into a directory; the trained actor ([`TrainedActor`], file format
+//! in [`actor`]) is a `crate::eval::Pilot`, so every method is evaluated by the one
+//! `crate::eval::evaluate_pilot` on the same held-out episodes.
 //!
 //! Architecture invariant: the baselines see exactly what the proposed method sees —
 //! `portpilot_sim::batch::Batch` observations built by `portpilot_protocol::observe`,
@@ -20,11 +24,15 @@
 //! | SAC critic (x2, + 2 targets) | 100 -> 128 -> 128 -> 128 -> 1 | 46 081 each |
 //! | DDPG actor (+ target) | 98 -> 128 -> 128 -> 128 -> 2 | 45 954 |
 //! | DDPG critic (+ target) | 100 -> 128 -> 128 -> 128 -> 1 | 46 081 |
+//! | plain PPO trunk (tanh, shared) | 98 -> 128 -> 128 -> 128 | 45 696 |
+//! | plain PPO heads | 128 -> 2 (mean) + 2 (log-std), 128 -> 1 (value) | 258 + 2 + 129 |
 //!
 //! So the policy path of each baseline (46 k) matches the proposed method's
 //! feed-forward part (encoder + fc1 + fc2 + heads, 46 085) and lacks the LSTM's 131 k;
-//! trainable totals are 138 374 (SAC) and 92 035 (DDPG). `sac::SacConfig::param_counts`
-//! and `ddpg::DdpgConfig::param_counts` compute them for any configuration.
+//! plain PPO is that feed-forward part exactly (46 085, actor and critic on one trunk as
+//! in the proposed network). Trainable totals are 138 374 (SAC), 92 035 (DDPG) and
+//! 46 085 (plain PPO). `sac::SacConfig::param_counts`, `ddpg::DdpgConfig::param_counts`
+//! and `ppo_mlp::PpoMlpConfig::param_counts` compute them for any configuration.
 //!
 //! # Terminal states and timeouts
 //!
@@ -36,18 +44,24 @@
 //! USV's summary always arrives in the step it timed out). The batch has already reset
 //! the world by then, so the true last observation is gone: a timed-out transition
 //! bootstraps from the observation before its last step (one 0.5 s tick earlier), an
-//! approximation that is exact in the limit of slowly varying values.
+//! approximation that is exact in the limit of slowly varying values. (Plain PPO
+//! follows the proposed method instead: GAE ends every return at `done`.)
 
+pub mod actor;
 pub mod ddpg;
 pub mod mlp;
+pub mod ppo_mlp;
 pub mod replay;
+pub mod runner;
 pub mod sac;
 
-use mlp::{Mlp, MlpCache};
+pub use actor::{ActorFile, ActorFileError, ActorHead, TrainedActor};
+
+use crate::eval::{Pilot, PilotInput};
 use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM};
 use portpilot_sim::batch::{Batch, episode_seed};
 use portpilot_sim::map::Map;
-use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
+use portpilot_sim::metrics::UsvEpisode;
 use portpilot_sim::stage::Stage;
 use portpilot_sim::world::{Outcome, WorldConfig};
 use rand::{Rng, RngExt};
@@ -56,10 +70,9 @@ use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Salt of the baselines' training worlds' seed stream.
+/// Salt of the baselines' training worlds' seed stream (evaluation draws from
+/// `portpilot_sim::plan::SALT_EVAL`'s, as for every method).
 const SALT_TRAIN: u64 = 0x0FF0_0000_0000_0002;
-/// Salt of the baselines' evaluation worlds' seed stream (never drawn from in training).
-const SALT_EVAL: u64 = 0x0FF0_0000_0000_0001;
 
 /// Why a baseline run could not start.
 #[derive(Debug, Clone, PartialEq)]
@@ -70,6 +83,8 @@ pub enum BaselineError {
     Map(String),
     /// An unusable hyperparameter (which, and why).
     Config(String),
+    /// An output could not be written (the path and the error's text).
+    Io(String),
 }
 
 impl core::fmt::Display for BaselineError {
@@ -78,13 +93,15 @@ impl core::fmt::Display for BaselineError {
             Self::UnknownStage(s) => write!(f, "unknown stage `{s}`"),
             Self::Map(e) => write!(f, "map: {e}"),
             Self::Config(e) => write!(f, "bad baseline configuration: {e}"),
+            Self::Io(e) => write!(f, "writing outputs: {e}"),
         }
     }
 }
 
 impl std::error::Error for BaselineError {}
 
-/// One logged interval of a baseline run.
+/// One logged interval of a baseline run (plain PPO: one row per update; its critic is
+/// the value function and it has no temperature).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct MetricsRow {
     /// Agent (USV decision) steps so far.
@@ -93,7 +110,7 @@ pub struct MetricsRow {
     pub grad_steps: u64,
     /// USV-episodes finished so far.
     pub episodes: u64,
-    /// Of those, episodes that timed out (their last transition bootstraps).
+    /// Of those, episodes that timed out (off-policy: their last transition bootstraps).
     pub timeouts: u64,
     /// Index of the current stage in the run's stage list.
     pub stage: usize,
@@ -103,14 +120,16 @@ pub struct MetricsRow {
     pub collision_rate: f64,
     /// Mean undiscounted return of the last 100 episodes.
     pub mean_episode_reward: f64,
-    /// Mean critic loss (MSE to the TD target; SAC: mean over both critics) of the
-    /// interval's gradient steps.
+    /// Mean critic loss (MSE to the TD target; SAC: mean over both critics; plain PPO:
+    /// the clipped value loss) of the interval's gradient steps.
     pub critic_loss: f64,
-    /// Mean actor loss of the interval's actor updates.
+    /// Mean actor loss of the interval's actor updates (plain PPO: the clipped
+    /// surrogate).
     pub actor_loss: f64,
-    /// Entropy temperature at the end of the interval (DDPG: 0).
+    /// Entropy temperature at the end of the interval (DDPG, plain PPO: 0).
     pub alpha: f64,
-    /// Mean `Q(s, a)` on the interval's replay minibatches.
+    /// Mean `Q(s, a)` on the interval's replay minibatches (plain PPO: mean `V(s)` over
+    /// the rollout).
     pub q_mean: f64,
     /// Agent steps per wall-clock second over the interval (collection and updates).
     pub steps_per_sec: f64,
@@ -174,91 +193,7 @@ pub fn to_csv(rows: &[MetricsRow]) -> String {
     s
 }
 
-/// Anything that maps a batch of observations to normalised actions.
-pub trait BatchPilot {
-    /// Writes `out_actions [n_agents, ACTION_DIM]` for `obs [n_agents, OBS_DIM]`.
-    fn act(&mut self, obs: &[f32], n_agents: usize, out_actions: &mut [f32]);
-}
-
-/// What the actor's output means.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ActorHead {
-    /// `A` outputs, the action is their `tanh` (DDPG).
-    Deterministic,
-    /// `2A` outputs, mean then log-std pre-activations; the deterministic action is
-    /// `tanh(mean)` (SAC).
-    SquashedGaussian,
-}
-
-/// A trained baseline policy, acting deterministically.
-#[derive(Debug, Clone)]
-pub struct TrainedActor {
-    /// The actor network.
-    net: Mlp,
-    /// Its output layout.
-    head: ActorHead,
-    /// Forward buffers.
-    cache: MlpCache,
-}
-
-impl TrainedActor {
-    /// Wraps an actor network whose outputs follow `head`.
-    ///
-    /// # Panics
-    ///
-    /// If the network's widths do not match the observation, or its output width the head.
-    pub fn new(net: Mlp, head: ActorHead) -> Self {
-        let want = match head {
-            ActorHead::Deterministic => ACTION_DIM,
-            ActorHead::SquashedGaussian => 2 * ACTION_DIM,
-        };
-        assert_eq!(
-            net.input_dim(),
-            OBS_DIM,
-            "actor input is not the observation"
-        );
-        assert_eq!(
-            net.output_dim(),
-            want,
-            "actor output does not match its head"
-        );
-        let cache = net.cache(64);
-        Self { net, head, cache }
-    }
-
-    /// The actor network.
-    pub fn net(&self) -> &Mlp {
-        &self.net
-    }
-
-    /// The output layout.
-    pub fn head(&self) -> ActorHead {
-        self.head
-    }
-
-    /// Deterministic actions `out_actions [n_agents, ACTION_DIM]` in `[-1, 1]` for
-    /// `obs [n_agents, OBS_DIM]`.
-    pub fn act(&mut self, obs: &[f32], n_agents: usize, out_actions: &mut [f32]) {
-        let y = self.net.forward(obs, n_agents, &mut self.cache);
-        let w = self.net.output_dim();
-        for (row, out) in y
-            .chunks_exact(w)
-            .zip(out_actions.chunks_exact_mut(ACTION_DIM))
-        {
-            for (o, &m) in out.iter_mut().zip(&row[..ACTION_DIM]) {
-                *o = m.tanh();
-            }
-        }
-    }
-}
-
-impl BatchPilot for TrainedActor {
-    fn act(&mut self, obs: &[f32], n_agents: usize, out_actions: &mut [f32]) {
-        TrainedActor::act(self, obs, n_agents, out_actions);
-    }
-}
-
-/// Uniform random actions in `[-1, 1]^2` (the random-policy reference).
+/// Uniform random actions in `[-1, 1]^2` (the random-policy reference), as a [`Pilot`].
 #[derive(Debug, Clone)]
 pub struct RandomPilot {
     /// The generator.
@@ -274,67 +209,17 @@ impl RandomPilot {
     }
 }
 
-impl BatchPilot for RandomPilot {
-    fn act(&mut self, _obs: &[f32], n_agents: usize, out_actions: &mut [f32]) {
-        for a in out_actions[..n_agents * ACTION_DIM].iter_mut() {
-            *a = self.rng.random_range(-1.0f32..=1.0);
-        }
+impl Pilot for RandomPilot {
+    fn action_spec(&self) -> ActionSpec {
+        ActionSpec::default()
     }
-}
 
-/// Runs `pilot` on `n_envs` worlds of `stage` for `quota` world-episodes each (seeded
-/// from `seed` on a stream training never uses), and summarises every USV-episode.
-///
-/// # Errors
-///
-/// If the stage's map does not load.
-pub fn evaluate(
-    pilot: &mut dyn BatchPilot,
-    stage: &Stage,
-    world: &WorldConfig,
-    n_envs: usize,
-    quota: u64,
-    threads: usize,
-    seed: u64,
-) -> Result<Summary, BaselineError> {
-    let map = Arc::new(
-        portpilot_sim::map::builtin(&stage.map).map_err(|e| BaselineError::Map(e.to_string()))?,
-    );
-    let n_envs = n_envs.max(1);
-    let base = episode_seed(seed ^ SALT_EVAL, 0, 0);
-    let mut batch = Batch::new(
-        stage,
-        map,
-        world,
-        ActionSpec::default(),
-        n_envs,
-        threads,
-        base,
-    );
-    let n = batch.n_agents();
-    let mut actions = vec![0.0f32; n * ACTION_DIM];
-    let mut finished = Vec::new();
-    let mut kept: Vec<UsvEpisode> = Vec::new();
-    let mut closed = vec![0u64; n_envs];
-    while closed.iter().any(|&c| c < quota) {
-        pilot.act(&batch.obs[..n * OBS_DIM], n, &mut actions);
-        batch.step(&actions);
-        batch.drain_finished(&mut finished);
-        for e in finished.drain(..) {
-            if e.episode < quota {
-                kept.push(e);
-            }
-            if let Some(c) = closed.get_mut(e.env) {
-                *c = (*c).max(e.episode + 1);
-            }
-        }
+    fn reset(&mut self, _agent: usize) {}
+
+    fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
+        let n = input.obs.len() / OBS_DIM;
+        uniform_actions(&mut self.rng, &mut actions[..n * ACTION_DIM]);
     }
-    kept.sort_by_key(|e| (e.env, e.episode));
-    let mut tally = Tally::default();
-    for e in &kept {
-        tally.add(e);
-    }
-    Ok(tally.summary())
 }
 
 /// What the run loop needs from the shared part of an algorithm's configuration.
@@ -625,6 +510,7 @@ pub(crate) fn train(
     settings: RunSettings,
     learner: &mut dyn OffPolicy,
     warmup_rng: &mut rand_pcg::Pcg64,
+    on_row: &mut dyn FnMut(&MetricsRow),
 ) -> Result<Vec<MetricsRow>, BaselineError> {
     settings.check()?;
     let mut env = Collector::new(settings.clone())?;
@@ -696,6 +582,9 @@ pub(crate) fn train(
                 env_seconds: env_s,
                 update_seconds: upd_s,
             });
+            if let Some(r) = rows.last() {
+                on_row(r);
+            }
             (c_sum, a_sum, q_sum, c_n, a_n) = (0.0, 0.0, 0.0, 0, 0);
             (t_last, steps_last, grads_last) = (Instant::now(), steps, grad_steps);
         }

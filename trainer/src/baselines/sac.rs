@@ -615,9 +615,21 @@ pub struct SacRun {
 ///
 /// If the configuration is unusable, a stage is unknown or its map does not load.
 pub fn run(cfg: &SacConfig) -> Result<SacRun, BaselineError> {
+    run_with(cfg, &mut |_| {})
+}
+
+/// [`run`], calling `on_row` with every metrics row as it is logged (progress).
+///
+/// # Errors
+///
+/// As [`run`].
+pub fn run_with(
+    cfg: &SacConfig,
+    on_row: &mut dyn FnMut(&MetricsRow),
+) -> Result<SacRun, BaselineError> {
     let mut sac = Sac::new(cfg)?;
     let mut warmup = Pcg64::seed_from_u64(cfg.seed ^ 0x3A3A_0001);
-    let rows = super::train(cfg.settings(), &mut sac, &mut warmup)?;
+    let rows = super::train(cfg.settings(), &mut sac, &mut warmup, on_row)?;
     Ok(SacRun {
         actor: sac.trained_actor(),
         rows,

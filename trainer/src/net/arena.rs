@@ -277,7 +277,7 @@ impl Default for InitConfig {
 /// decomposition of a Gaussian matrix (taken on its tall orientation), computed in f64
 /// by Gram-Schmidt with re-orthogonalisation; Gram-Schmidt's R has a positive diagonal,
 /// which is the sign correction that makes Q Haar-distributed.
-fn orthogonal(out: &mut [f32], rows: usize, cols: usize, gain: f32, rng: &mut Pcg64) {
+pub(crate) fn orthogonal(out: &mut [f32], rows: usize, cols: usize, gain: f32, rng: &mut Pcg64) {
     let (n, k) = if rows >= cols {
         (rows, cols)
     } else {

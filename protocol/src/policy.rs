@@ -464,6 +464,39 @@ fn digest(meta: &HashMap<String, String>, tensors: &[(&str, &[usize], &[u8])]) -
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// The file with its JSON header's keys in sorted order. The safetensors writer keeps
+/// metadata in a hash map, whose order changes from run to run; sorted, the same
+/// policy always has the same bytes. The header's length is unchanged (the same entries,
+/// compact, padded with spaces to its old length), so every data offset stays valid.
+fn canonical(mut file: Vec<u8>) -> Vec<u8> {
+    let Some(len) = file
+        .get(..8)
+        .and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map(u64::from_le_bytes)
+        .and_then(|n| usize::try_from(n).ok())
+    else {
+        return file;
+    };
+    let Some(header) = file.get(8..8 + len) else {
+        return file;
+    };
+    // serde_json's map is ordered by key.
+    let Ok(value) = serde_json::from_slice::<serde_json::Value>(header) else {
+        return file;
+    };
+    let Ok(mut sorted) = serde_json::to_vec(&value) else {
+        return file;
+    };
+    if sorted.len() > len {
+        return file;
+    }
+    sorted.resize(len, b' ');
+    if let Some(dst) = file.get_mut(8..8 + len) {
+        dst.copy_from_slice(&sorted);
+    }
+    file
+}
+
 fn json<T: Serialize>(v: &T) -> String {
     // Serialising these plain structs cannot fail; an empty string would be refused on read.
     serde_json::to_string(v).unwrap_or_default()
@@ -555,7 +588,7 @@ impl Policy {
                     .map(|v| (*n, v))
             })
             .collect();
-        safetensors::serialize(views, Some(meta)).unwrap_or_default()
+        canonical(safetensors::serialize(views, Some(meta)).unwrap_or_default())
     }
 
     /// Reads and validates a policy file's bytes.

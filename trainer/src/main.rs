@@ -73,6 +73,13 @@ enum Cmd {
         /// Only these methods (repeatable; default: all).
         #[arg(long = "method")]
         methods: Vec<String>,
+        /// Training seeds (comma-separated; overrides the configuration's). A study may
+        /// grow by seeds between sittings.
+        #[arg(long, value_delimiter = ',')]
+        seeds: Vec<u64>,
+        /// Write the report from what is finished, running nothing.
+        #[arg(long)]
+        report_only: bool,
     },
     /// Trains a comparison baseline (plain PPO, SAC or DDPG) and writes its actor
     /// (`actor.ppma`), `metrics.csv` and `summary.json` (last) to OUT.
@@ -197,6 +204,8 @@ fn main() -> Result<()> {
             out,
             quick,
             methods,
+            seeds,
+            report_only,
         } => {
             let mut cfg = match (&config, quick) {
                 (Some(p), _) => {
@@ -210,7 +219,10 @@ fn main() -> Result<()> {
             if !methods.is_empty() {
                 cfg.methods = methods;
             }
-            let report = Study::open(&out, cfg, true)?.run()?;
+            if !seeds.is_empty() {
+                cfg.seeds = seeds;
+            }
+            let report = Study::open(&out, cfg, true)?.run(report_only)?;
             eprintln!("report: {}", report.display());
             Ok(())
         }

@@ -402,8 +402,10 @@ impl Study {
     pub fn open(dir: &Path, cfg: StudyConfig, verbose: bool) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let path = dir.join("study.json");
+        // Methods and seeds may grow between sittings; budgets may not change.
         let mut saved = cfg.clone();
         saved.methods.clear();
+        saved.seeds.clear();
         let json = serde_json::to_string_pretty(&saved)?;
         match std::fs::read_to_string(&path) {
             Ok(old) => {
@@ -446,6 +448,19 @@ impl Study {
         }
     }
 
+    /// The record of `m`'s finished run with `seed`, if there is one.
+    pub fn finished_run(&self, m: &Method, seed: u64) -> Option<TrainRecord> {
+        let t = std::fs::read_to_string(self.run_dir(m, seed).join("study-run.json")).ok()?;
+        let r: TrainRecord = serde_json::from_str(&t).ok()?;
+        r.artefact.is_file().then_some(r)
+    }
+
+    /// A saved evaluation, if there is one.
+    pub fn saved_eval(&self, m: &str, seed: u64, suite: &str) -> Option<EvalRecord> {
+        let t = std::fs::read_to_string(self.eval_path(m, seed, suite)).ok()?;
+        serde_json::from_str(&t).ok()
+    }
+
     /// Trains `m` with `seed` unless it is done; what the run left.
     ///
     /// # Errors
@@ -454,10 +469,7 @@ impl Study {
     pub fn train(&self, m: &Method, seed: u64) -> Result<Option<TrainRecord>> {
         let out = self.run_dir(m, seed);
         let record_path = out.join("study-run.json");
-        if let Ok(t) = std::fs::read_to_string(&record_path)
-            && let Ok(r) = serde_json::from_str::<TrainRecord>(&t)
-            && r.artefact.is_file()
-        {
+        if let Some(r) = self.finished_run(m, seed) {
             return Ok(Some(r));
         }
         let command = format!(
@@ -549,9 +561,7 @@ impl Study {
         suite: &str,
     ) -> Result<EvalRecord> {
         let path = self.eval_path(m.id, seed, suite);
-        if let Ok(t) = std::fs::read_to_string(&path)
-            && let Ok(r) = serde_json::from_str::<EvalRecord>(&t)
-        {
+        if let Some(r) = self.saved_eval(m.id, seed, suite) {
             return Ok(r);
         }
         let stage = portpilot_sim::stage::by_name(suite)
@@ -604,24 +614,51 @@ impl Study {
         Ok(r)
     }
 
-    /// Runs everything not yet done, then writes the report. Returns the report's path.
+    /// Runs everything not yet done (with `report_only`, nothing: the report shows what
+    /// is finished), then writes the report. Returns the report's path.
     ///
     /// # Errors
     ///
     /// If a run, an evaluation or the report fails.
-    pub fn run(&self) -> Result<PathBuf> {
+    pub fn run(&self, report_only: bool) -> Result<PathBuf> {
         let t0 = Instant::now();
         let methods = methods(&self.cfg)?;
         let mut trained: BTreeMap<(String, u64), TrainRecord> = BTreeMap::new();
         let mut evals: Vec<EvalRecord> = Vec::new();
-        // Seed-major order: a study stopped early has every method at its first seeds.
+        // Seed-major order, so a study stopped early has every method at its first
+        // seeds; within a seed the off-policy baselines (the slowest runs) come last.
+        let slow = |m: &&Method| matches!(&m.kind, Kind::Baseline(b) if !matches!(**b, BaselineConfig::Ppo(_)));
+        let order: Vec<&Method> = methods
+            .iter()
+            .filter(|m| !slow(m))
+            .chain(methods.iter().filter(|m| slow(m)))
+            .collect();
         let max_seeds = self.cfg.seeds.len();
         for k in 0..max_seeds {
-            for m in &methods {
+            for &m in &order {
                 let Some(&seed) = self.seeds_of(m).get(k) else {
                     continue;
                 };
-                let rec = self.train(m, seed)?;
+                let rec = if report_only {
+                    match self.finished_run(m, seed) {
+                        Some(r) => Some(r),
+                        None if matches!(m.kind, Kind::Classical) => None,
+                        None => continue,
+                    }
+                } else {
+                    self.train(m, seed)?
+                };
+                if report_only {
+                    for suite in &m.suites {
+                        if let Some(e) = self.saved_eval(m.id, seed, suite) {
+                            evals.push(e);
+                        }
+                    }
+                    if let Some(r) = rec {
+                        trained.insert((m.id.to_string(), seed), r);
+                    }
+                    continue;
+                }
                 if let Some(r) = &rec {
                     trained.insert((m.id.to_string(), seed), r.clone());
                 }

@@ -130,7 +130,17 @@ fn quick_study_writes_every_artefact_and_resumes_without_redoing_work() {
         "the missing run is redone"
     );
 
-    // Another configuration in the same directory is refused.
+    // The report alone, from what is finished, runs nothing.
+    let t_report = mtime(&report);
+    std::fs::remove_file(&lost_eval).unwrap();
+    Study::open(&dir, cfg.clone(), false)
+        .unwrap()
+        .run(true)
+        .unwrap();
+    assert!(!lost_eval.is_file(), "report-only runs nothing");
+    assert!(mtime(&report) >= t_report);
+
+    // Another budget in the same directory is refused.
     let other = StudyConfig {
         total_steps: cfg.total_steps * 2,
         ..cfg

@@ -317,3 +317,23 @@ fn errors_read_as_sentences() {
         "tensor `fc1.weight` has shape [12], architecture needs [5, 4]"
     );
 }
+
+#[test]
+fn the_same_policy_always_has_the_same_bytes() {
+    let p = small(6);
+    let first = p.to_bytes().unwrap();
+    // The safetensors writer's metadata map is ordered differently on each write: many
+    // writes must still agree byte for byte.
+    for _ in 0..20 {
+        assert_eq!(p.to_bytes().unwrap(), first);
+    }
+    let n = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+    let header = std::str::from_utf8(&first[8..8 + n]).unwrap();
+    let meta = header.find("__metadata__").unwrap();
+    let keys: Vec<usize> = [KEY_ACTION, KEY_ARCH, KEY_FORMAT]
+        .iter()
+        .map(|k| header[meta..].find(&format!("\"{k}\"")).unwrap())
+        .collect();
+    assert!(keys.windows(2).all(|w| w[0] < w[1]), "sorted keys: {header}");
+    assert_eq!(read(&first).unwrap(), p);
+}

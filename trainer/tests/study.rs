@@ -31,7 +31,7 @@ fn quick_study_writes_every_artefact_and_resumes_without_redoing_work() {
     assert!(ms.len() >= 11, "every method and ablation is in the study");
     let report = Study::open(&dir, cfg.clone(), false)
         .unwrap()
-        .run()
+        .run(false)
         .unwrap();
 
     // The report and its tables.
@@ -116,7 +116,7 @@ fn quick_study_writes_every_artefact_and_resumes_without_redoing_work() {
     std::fs::remove_dir_all(dir.join("runs/ppo/seed2")).unwrap();
     Study::open(&dir, cfg.clone(), false)
         .unwrap()
-        .run()
+        .run(false)
         .unwrap();
     assert_eq!(mtime(&run_rec), t_run, "a finished run is not redone");
     assert_eq!(

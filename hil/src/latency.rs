@@ -43,7 +43,8 @@ pub struct ArmReport {
     pub round_trips: usize,
     /// Ticks that started after the following deadline.
     pub missed_ticks: u64,
-    /// Frames with no answer before the next tick (published minus timed).
+    /// Frames published whose answer was not timed: it arrived after the vessel's next
+    /// frame was published, or not at all.
     pub unanswered: u64,
     /// Quantiles, µs.
     pub p50_us: Option<f64>,
@@ -159,8 +160,10 @@ pub fn measure(
             arm.ticks += report.run.ticks;
             arm.missed_ticks += report.run.missed_ticks;
             arm.crashed += report.crashed.len();
-            let published = report.run.ticks * usvs as u64;
-            arm.unanswered += published.saturating_sub(report.run.latencies_ns.len() as u64);
+            arm.unanswered += report
+                .run
+                .frames_published
+                .saturating_sub(report.run.latencies_ns.len() as u64);
             samples[k].extend_from_slice(&report.run.latencies_ns);
             debug_assert!(report.run.ticks <= per_block);
         }

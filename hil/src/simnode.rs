@@ -186,6 +186,8 @@ pub struct RunReport {
     pub missed_ticks: u64,
     /// Sensor-to-command round trips, ns (real time).
     pub latencies_ns: Vec<u64>,
+    /// Sensor frames published (after fault injection).
+    pub frames_published: u64,
     /// The latest status of each vessel.
     pub statuses: BTreeMap<u32, Status>,
     /// Commands whose values were not finite (never applied).
@@ -369,6 +371,7 @@ impl SimNode {
         let mut tick: u64 = 0;
         let mut t_ns: u64 = 0;
         let (mut timeouts, mut missed, mut non_finite) = (0u64, 0u64, 0u64);
+        let mut published = 0u64;
         let tick_ns = (portpilot_protocol::TICK_PERIOD_S as f64 * 1e9) as u64;
         let t0 = Instant::now();
         'worlds: for env in 0..plan.n_envs {
@@ -430,6 +433,7 @@ impl SimNode {
                                 self.shared.lock().sent.insert(v, (h.seq, Instant::now()));
                             }
                             self.publish(v, b)?;
+                            published += 1;
                             if let Some(o) = observer.as_deref_mut() {
                                 o.sensor(v, t_ns, b);
                             }
@@ -511,6 +515,7 @@ impl SimNode {
             lockstep_timeouts: timeouts,
             missed_ticks: missed,
             latencies_ns: g.latencies_ns.clone(),
+            frames_published: published,
             statuses: g.status.iter().map(|(&v, (s, _))| (v, *s)).collect(),
             non_finite_commands: non_finite,
         })

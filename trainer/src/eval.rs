@@ -192,6 +192,15 @@ pub struct LstmPilot {
     agents: usize,
 }
 
+/// Zeroes slot `agent`'s recurrent state (`h`, `c`: `[agents, hd]`).
+fn zero_state(h: &mut [f32], c: &mut [f32], agent: usize, hd: usize) {
+    for s in [h, c] {
+        if let Some(x) = s.get_mut(agent * hd..(agent + 1) * hd) {
+            x.fill(0.0);
+        }
+    }
+}
+
 impl LstmPilot {
     /// The policy's network for `agents` slots, every recurrent state zero.
     pub fn new(policy: &Policy, agents: usize) -> anyhow::Result<Self> {
@@ -214,13 +223,7 @@ impl Pilot for LstmPilot {
     }
 
     fn reset(&mut self, agent: usize) {
-        let hd = self.params.dims().h;
-        if let Some(h) = self.h.get_mut(agent * hd..(agent + 1) * hd) {
-            h.fill(0.0);
-        }
-        if let Some(c) = self.c.get_mut(agent * hd..(agent + 1) * hd) {
-            c.fill(0.0);
-        }
+        zero_state(&mut self.h, &mut self.c, agent, self.params.dims().h);
     }
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
@@ -288,13 +291,7 @@ impl Pilot for IndividualPilot {
     }
 
     fn reset(&mut self, agent: usize) {
-        let hd = self.nets[0].dims().h;
-        if let Some(h) = self.h.get_mut(agent * hd..(agent + 1) * hd) {
-            h.fill(0.0);
-        }
-        if let Some(c) = self.c.get_mut(agent * hd..(agent + 1) * hd) {
-            c.fill(0.0);
-        }
+        zero_state(&mut self.h, &mut self.c, agent, self.nets[0].dims().h);
     }
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {

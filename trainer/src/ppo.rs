@@ -154,6 +154,27 @@ pub struct LossStats {
     pub n: usize,
 }
 
+impl LossStats {
+    /// Adds a minibatch's terms (for an average over minibatches).
+    pub fn accumulate(&mut self, o: &LossStats) {
+        self.pg_loss += o.pg_loss;
+        self.v_loss += o.v_loss;
+        self.entropy += o.entropy;
+        self.approx_kl += o.approx_kl;
+        self.clipfrac += o.clipfrac;
+        self.n += o.n;
+    }
+
+    /// Divides the accumulated terms (not the step count) by `k` minibatches.
+    pub fn average(&mut self, k: f32) {
+        self.pg_loss /= k;
+        self.v_loss /= k;
+        self.entropy /= k;
+        self.approx_kl /= k;
+        self.clipfrac /= k;
+    }
+}
+
 /// One minibatch's per-step data, time-major `[L, B, ...]`.
 #[derive(Debug, Clone, Copy)]
 pub struct MinibatchData<'a> {
@@ -455,21 +476,12 @@ impl Updater {
                 adam.step(params.as_mut_slice(), self.grads.as_slice(), lr);
                 stats.minibatches += 1;
                 stats.grad_norm += norm;
-                stats.loss.pg_loss += ls.pg_loss;
-                stats.loss.v_loss += ls.v_loss;
-                stats.loss.entropy += ls.entropy;
-                stats.loss.approx_kl += ls.approx_kl;
-                stats.loss.clipfrac += ls.clipfrac;
-                stats.loss.n += ls.n;
+                stats.loss.accumulate(&ls);
             }
         }
         let k = stats.minibatches.max(1) as f32;
         stats.grad_norm /= k;
-        stats.loss.pg_loss /= k;
-        stats.loss.v_loss /= k;
-        stats.loss.entropy /= k;
-        stats.loss.approx_kl /= k;
-        stats.loss.clipfrac /= k;
+        stats.loss.average(k);
         stats
     }
 }

@@ -422,21 +422,12 @@ impl PpoMlp {
                 let (ls, norm) = self.minibatch(r, ids, lr);
                 stats.minibatches += 1;
                 stats.grad_norm += norm;
-                stats.loss.pg_loss += ls.pg_loss;
-                stats.loss.v_loss += ls.v_loss;
-                stats.loss.entropy += ls.entropy;
-                stats.loss.approx_kl += ls.approx_kl;
-                stats.loss.clipfrac += ls.clipfrac;
-                stats.loss.n += ls.n;
+                stats.loss.accumulate(&ls);
             }
         }
         let k = stats.minibatches.max(1) as f32;
         stats.grad_norm /= k;
-        stats.loss.pg_loss /= k;
-        stats.loss.v_loss /= k;
-        stats.loss.entropy /= k;
-        stats.loss.approx_kl /= k;
-        stats.loss.clipfrac /= k;
+        stats.loss.average(k);
         stats
     }
 

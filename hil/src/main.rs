@@ -218,6 +218,11 @@ struct LatencyArgs {
     /// Each autopilot's `Status` rate: every this many ticks (10: once a second at 10 Hz).
     #[arg(long, default_value_t = 10)]
     status_every: u64,
+    /// Hold the kernel's PM QoS CPU latency at 0 for the measurement (`/dev/cpu_dma_latency`):
+    /// idle CPUs poll instead of halting, the usual real-time host setting. Needs write
+    /// access to the device.
+    #[arg(long)]
+    idle_poll: bool,
     /// The `portpilot-onboard` executable (default: next to this one).
     #[arg(long)]
     onboard: Option<PathBuf>,
@@ -253,6 +258,19 @@ fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
         security: None,
         echo: false,
         status_every: a.status_every,
+    };
+    // The request holds while the file stays open.
+    let _qos = if a.idle_poll {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .context("--idle-poll: cannot open /dev/cpu_dma_latency")?;
+        f.write_all(&0i32.to_ne_bytes())
+            .context("--idle-poll: cannot write /dev/cpu_dma_latency")?;
+        Some(f)
+    } else {
+        None
     };
     let r = portpilot_hil::latency::measure(
         &cfg,

@@ -229,12 +229,16 @@ pub fn write(
     let _ = writeln!(md, "# portpilot study\n");
     let _ = writeln!(
         md,
-        "Command: `portpilot-trainer study --out {}{}`. Training seeds {:?}, {} agent steps per run, \
+        "Command: `portpilot-trainer study --out {}{} --seeds {}`. {} agent steps per run, \
          {} USV-episodes per suite and seed on the held-out evaluation stream (seed {}). \
          Compute: training {:.1} min, evaluation {:.1} min, total **{:.1} min** on {} threads.\n",
         dir.display(),
         if cfg.quick { " --quick" } else { "" },
-        cfg.seeds,
+        cfg.seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(","),
         cfg.total_steps,
         cfg.eval_episodes,
         cfg.eval_seed,
@@ -247,6 +251,29 @@ pub fn write(
         let _ = writeln!(
             md,
             "**Quick mode**: toy budgets that exercise the pipeline; the numbers mean nothing.\n"
+        );
+    }
+    let pending: Vec<String> = methods
+        .iter()
+        .filter_map(|m| {
+            let want = study.seeds_of(m);
+            let have = want
+                .iter()
+                .filter(|&&k| {
+                    m.suites.iter().all(|su| {
+                        ix.get(&(m.id, *su))
+                            .is_some_and(|v| v.iter().any(|e| e.seed == k))
+                    })
+                })
+                .count();
+            (have < want.len()).then(|| format!("{} ({} of {} seeds)", m.label, have, want.len()))
+        })
+        .collect();
+    if !pending.is_empty() {
+        let _ = writeln!(
+            md,
+            "**Not finished yet** (the study continues where it stopped): {}.\n",
+            pending.join(", ")
         );
     }
     let _ = writeln!(
@@ -530,7 +557,7 @@ pub fn write(
         }
         if let Some(t) = trained.values().find(|t| t.method == "proposed") {
             for (s, st) in &t.transitions {
-                chart = chart.marker(*s as f64, format!("→{st}"));
+                chart = chart.marker(*s as f64, format!("stage {st}"));
             }
         }
         let img = figure(&chart.scene(), &figs, &format!("convergence_{name}"))?;

@@ -334,6 +334,9 @@ fn the_same_policy_always_has_the_same_bytes() {
         .iter()
         .map(|k| header[meta..].find(&format!("\"{k}\"")).unwrap())
         .collect();
-    assert!(keys.windows(2).all(|w| w[0] < w[1]), "sorted keys: {header}");
+    assert!(
+        keys.windows(2).all(|w| w[0] < w[1]),
+        "sorted keys: {header}"
+    );
     assert_eq!(read(&first).unwrap(), p);
 }

@@ -16,7 +16,7 @@ use portpilot_hil::simnode::{Clock, NodeConfig, Observer, WorldSource};
 use portpilot_onboard::node::{NetConfig, free_loopback_port};
 use portpilot_protocol::keys::{self, Topic};
 use portpilot_protocol::wire::WireMessage;
-use portpilot_protocol::{Command, Mode};
+use portpilot_protocol::{Command, Mode, Status};
 use portpilot_sim::world::WorldConfig;
 use portpilot_trainer::eval::{OnboardPilot, Source, evaluate_pilot};
 use zenoh::Wait;
@@ -183,22 +183,54 @@ fn the_access_list_drops_an_impostors_commands_and_refuses_bad_credentials() {
     );
 }
 
-/// Counts forged commands the simulator node hands to its observer.
-struct Watch(Arc<AtomicU64>, Arc<AtomicU64>);
+/// Counts the commands the simulator node hands to its observer, forged or not, and
+/// holds the run until the impostor is provably linked and flooding.
+struct Watch {
+    forged: Arc<AtomicU64>,
+    legit: Arc<AtomicU64>,
+    /// The impostor's own status (which the access list lets through) has arrived: its
+    /// link to the simulator is up.
+    linked: Arc<AtomicBool>,
+    published: Arc<AtomicU64>,
+    ticks: u64,
+    last: u64,
+}
 
 impl Observer for Watch {
     fn sensor(&mut self, _: u32, _: u64, _: &[u8]) {}
     fn command(&mut self, _: u32, _: u64, bytes: &[u8]) {
         if let Ok(c) = Command::decode(bytes) {
-            if c.seq >= FORGED {
-                self.0.fetch_add(1, Ordering::Relaxed);
+            let n = if c.seq >= FORGED {
+                &self.forged
             } else {
-                self.1.fetch_add(1, Ordering::Relaxed);
-            }
+                &self.legit
+            };
+            n.fetch_add(1, Ordering::Relaxed);
         }
     }
-    fn status(&mut self, _: u32, _: u64, _: &[u8]) {}
-    fn world(&mut self, _: u64, _: &portpilot_sim::world::World) {}
+    fn status(&mut self, _: u32, _: u64, bytes: &[u8]) {
+        if Status::decode(bytes).is_ok_and(|s| s.seq >= FORGED) {
+            self.linked.store(true, Ordering::Relaxed);
+        }
+    }
+    fn world(&mut self, _: u64, _: &portpilot_sim::world::World) {
+        self.ticks += 1;
+        let wait = |ok: &dyn Fn() -> bool, secs: u64| {
+            let end = Instant::now() + Duration::from_secs(secs);
+            while !ok() && Instant::now() < end {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        };
+        if self.ticks == 1 {
+            wait(&|| self.linked.load(Ordering::Relaxed), 30);
+        }
+        if self.ticks <= 20 {
+            // At least five forged commands between consecutive ticks.
+            let last = self.last;
+            wait(&|| self.published.load(Ordering::Relaxed) >= last + 5, 5);
+            self.last = self.published.load(Ordering::Relaxed);
+        }
+    }
 }
 
 #[test]
@@ -256,9 +288,22 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
                 .declare_publisher(keys::key(0, Topic::Cmd))
                 .wait()
                 .unwrap();
+            let st = s
+                .declare_publisher(keys::key(1, Topic::Status))
+                .wait()
+                .unwrap();
+            let mut mark = vec![0u8; Status::WIRE_LEN];
+            Status {
+                vessel_id: 1,
+                seq: FORGED,
+                ..Status::default()
+            }
+            .encode(&mut mark)
+            .unwrap();
             let mut n = 0;
             while !stop.load(Ordering::Relaxed) {
                 p.put(forged(0, n)).wait().unwrap();
+                st.put(mark.clone()).wait().unwrap();
                 published.fetch_add(1, Ordering::Relaxed);
                 n += 1;
                 std::thread::sleep(Duration::from_micros(500));
@@ -266,7 +311,15 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
         })
     };
     let (forged_seen, legit_seen) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
-    let mut watch = Watch(Arc::clone(&forged_seen), Arc::clone(&legit_seen));
+    let linked = Arc::new(AtomicBool::new(false));
+    let mut watch = Watch {
+        forged: Arc::clone(&forged_seen),
+        legit: Arc::clone(&legit_seen),
+        linked: Arc::clone(&linked),
+        published: Arc::clone(&published),
+        ticks: 0,
+        last: 0,
+    };
     let report = sil::run(
         &cfg,
         &fleet,
@@ -279,8 +332,12 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(report.crashed.is_empty(), "crashed: {:?}", report.crashed);
     assert!(
-        published.load(Ordering::Relaxed) > 50,
-        "the impostor published"
+        linked.load(Ordering::Relaxed),
+        "the impostor's link to the simulator was up"
+    );
+    assert!(
+        published.load(Ordering::Relaxed) >= 100,
+        "the impostor flooded during the run"
     );
     assert!(
         legit_seen.load(Ordering::Relaxed) > 100,

@@ -13,7 +13,7 @@ use anyhow::Context;
 use portpilot_onboard::node::{NetConfig, free_loopback_port};
 
 use crate::security::Security;
-use crate::simnode::{NodeConfig, Observer, RunReport, SimNode};
+use crate::simnode::{Clock, NodeConfig, Observer, RunReport, SimNode};
 
 /// How the autopilot processes are started.
 #[derive(Debug, Clone)]
@@ -135,6 +135,11 @@ pub fn run(
         .stderr(Stdio::piped());
         if fleet.no_shield {
             p.arg("--no-shield");
+        }
+        if matches!(cfg.clock, Clock::Lockstep { .. }) && fleet.schedule == "frame" {
+            // The simulator's frames are the only clock: a vessel waiting on a slow
+            // neighbour's command must not tick on its own.
+            p.args(["--watchdog-ms", "0"]);
         }
         if let Some(sec) = &fleet.security {
             p.arg("--zenoh-config").arg(sec.vessel_config(v));

@@ -221,13 +221,14 @@ impl Observer for Watch {
                 std::thread::sleep(Duration::from_millis(1));
             }
         };
-        if self.ticks == 1 {
-            wait(&|| self.linked.load(Ordering::Relaxed), 30);
-        }
         if self.ticks <= 20 {
-            // At least five forged commands between consecutive ticks.
+            // At least five forged commands over the proven link between consecutive
+            // ticks (the first wait covers the impostor's link coming up). The
+            // autopilots' watchdogs are off in lockstep, so holding the tick here
+            // changes nothing in the run.
             let last = self.last;
-            wait(&|| self.published.load(Ordering::Relaxed) >= last + 5, 5);
+            let secs = if self.ticks == 1 { 30 } else { 5 };
+            wait(&|| self.published.load(Ordering::Relaxed) >= last + 5, secs);
             self.last = self.published.load(Ordering::Relaxed);
         }
     }
@@ -276,7 +277,8 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
     };
 
     // The impostor: vessel 1's valid credentials, forging vessel 0's commands at up to 2 kHz
-    // for the whole run.
+    // for the whole run. It counts what it forges only once its link is proven up, by
+    // vessel 1's sensor frames (which the access list lets it read) reaching it.
     let stop = Arc::new(AtomicBool::new(false));
     let published = Arc::new(AtomicU64::new(0));
     let imp = {
@@ -284,6 +286,13 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
         let cfg = peer(&ep, Some(&sec.vessel_config(1)));
         std::thread::spawn(move || {
             let s = cfg.open().unwrap();
+            let up = Arc::new(AtomicBool::new(false));
+            let up2 = Arc::clone(&up);
+            let _sensors = s
+                .declare_subscriber(keys::key(1, Topic::Sensors))
+                .callback(move |_| up2.store(true, Ordering::Relaxed))
+                .wait()
+                .unwrap();
             let p = s
                 .declare_publisher(keys::key(0, Topic::Cmd))
                 .wait()
@@ -304,7 +313,9 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
             while !stop.load(Ordering::Relaxed) {
                 p.put(forged(0, n)).wait().unwrap();
                 st.put(mark.clone()).wait().unwrap();
-                published.fetch_add(1, Ordering::Relaxed);
+                if up.load(Ordering::Relaxed) {
+                    published.fetch_add(1, Ordering::Relaxed);
+                }
                 n += 1;
                 std::thread::sleep(Duration::from_micros(500));
             }
@@ -337,7 +348,7 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
     );
     assert!(
         published.load(Ordering::Relaxed) >= 100,
-        "the impostor flooded during the run"
+        "the impostor flooded over its proven link during the run"
     );
     assert!(
         legit_seen.load(Ordering::Relaxed) > 100,

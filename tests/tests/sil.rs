@@ -62,6 +62,33 @@ fn fleet(policy: &Path) -> Fleet {
     }
 }
 
+/// Passes everything on to the recorder, and holds the simulator for longer than the
+/// stale timeout (three tick periods) once, as a loaded machine may: in lockstep only the
+/// simulator's frames advance time, so the run must not change.
+struct Stall<'a> {
+    inner: &'a mut SilRecorder,
+    ticks: u64,
+}
+
+impl Observer for Stall<'_> {
+    fn sensor(&mut self, v: u32, t_ns: u64, b: &[u8]) {
+        self.inner.sensor(v, t_ns, b);
+    }
+    fn command(&mut self, v: u32, t_ns: u64, b: &[u8]) {
+        self.inner.command(v, t_ns, b);
+    }
+    fn status(&mut self, v: u32, t_ns: u64, b: &[u8]) {
+        self.inner.status(v, t_ns, b);
+    }
+    fn world(&mut self, t_ns: u64, w: &portpilot_sim::world::World) {
+        self.inner.world(t_ns, w);
+        self.ticks += 1;
+        if self.ticks == 40 {
+            std::thread::sleep(Duration::from_nanos(4 * portpilot_protocol::TICK_PERIOD_NS));
+        }
+    }
+}
+
 #[test]
 fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
     let policy = root().join("policies/default.safetensors");
@@ -82,11 +109,15 @@ fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
     };
     let path = tmp("lockstep.mcap");
     let mut rec = SilRecorder::create(&path, &cfg).unwrap();
+    let mut stall = Stall {
+        inner: &mut rec,
+        ticks: 0,
+    };
     let report = sil::run(
         &cfg,
         &fleet(&policy),
         None,
-        Some(&mut rec as &mut dyn Observer),
+        Some(&mut stall as &mut dyn Observer),
     )
     .unwrap();
     let written = rec.finish().unwrap();

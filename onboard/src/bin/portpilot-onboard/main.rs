@@ -85,7 +85,8 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = Schedule::Deadline)]
     pub schedule: Schedule,
     /// Frame schedule: tick with nothing after this long without a frame, ms
-    /// (default: the tick period).
+    /// (default: the tick period); 0 turns the watchdog off, for lockstep runs in which
+    /// only the simulator's frames advance time.
     #[arg(long)]
     pub watchdog_ms: Option<u64>,
     /// Zenoh endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447.

@@ -23,7 +23,8 @@
 //! clock ([`Autopilot::tick_on_arrival`]), and the command is published from there: the
 //! shortest path from frame to command, with no thread hand-over on the way. A
 //! watchdog thread ticks with nothing once `watchdog` passes without a frame (armed at
-//! the first frame). The autopilot's tick allocates nothing on either schedule; only
+//! the first frame; `--watchdog-ms 0` turns it off for lockstep runs, where a vessel
+//! must not advance its own clock while the simulator waits). The autopilot's tick allocates nothing on either schedule; only
 //! zenoh's own receive and publish code does.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -277,8 +278,11 @@ impl FrameDriver {
     }
 
     /// Ticks with nothing if the watchdog has expired; how long until it next may.
-    fn on_watchdog(&mut self, watchdog: Duration) -> Duration {
+    fn on_watchdog(&mut self, watchdog: Option<Duration>) -> Duration {
         let since = self.last_tick.elapsed();
+        let Some(watchdog) = watchdog else {
+            return Duration::MAX;
+        };
         if !self.armed || self.tl.done() {
             return watchdog;
         }
@@ -354,7 +358,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("cannot declare the status publisher: {e}"))?;
     let period = Duration::from_millis(args.tick_ms);
     let schedule = args.schedule;
-    let watchdog = args.watchdog_ms.map_or(period, Duration::from_millis);
+    // `None`: off (lockstep: time advances with the frames alone).
+    let watchdog = match args.watchdog_ms {
+        None => Some(period),
+        Some(0) => None,
+        Some(ms) => Some(Duration::from_millis(ms)),
+    };
     let inbox = Arc::new(Inbox::new());
     let tick_loop = |sink| TickLoop {
         ap,

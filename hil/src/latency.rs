@@ -62,6 +62,15 @@ pub struct ArmReport {
     pub recorded_bytes: u64,
     /// Processes that crashed.
     pub crashed: usize,
+    /// The autopilots' own tick computation, µs: the median over vessels and blocks of
+    /// each autopilot's p50, and the largest of their p99s (none for `echo`).
+    pub tick_compute_p50_us: Option<f64>,
+    /// See `tick_compute_p50_us`.
+    pub tick_compute_p99_us: Option<f64>,
+    /// The same for the tick's computation plus its command's publication.
+    pub tick_and_publish_p50_us: Option<f64>,
+    /// See `tick_and_publish_p50_us`.
+    pub tick_and_publish_p99_us: Option<f64>,
 }
 
 /// The figures of a measurement.
@@ -124,6 +133,8 @@ pub fn measure(
         kinds.push((Kind::Recorded, "recorded"));
     }
     let mut samples: Vec<Vec<u64>> = vec![Vec::new(); kinds.len()];
+    // Per arm: each autopilot's [compute p50, compute p99, with-publish p50, p99].
+    let mut own: Vec<[Vec<f64>; 4]> = vec![Default::default(); kinds.len()];
     let mut arms: Vec<ArmReport> = kinds
         .iter()
         .map(|(_, n)| ArmReport {
@@ -165,8 +176,32 @@ pub fn measure(
                 .frames_published
                 .saturating_sub(report.run.latencies_ns.len() as u64);
             samples[k].extend_from_slice(&report.run.latencies_ns);
+            for a in &report.autopilots {
+                let keys = [
+                    ("tick_compute_us", "p50"),
+                    ("tick_compute_us", "p99"),
+                    ("tick_compute_and_send_us", "p50"),
+                    ("tick_compute_and_send_us", "p99"),
+                ];
+                for (list, (h, q)) in own[k].iter_mut().zip(keys) {
+                    if let Some(x) = a[h][q].as_f64() {
+                        list.push(x);
+                    }
+                }
+            }
             debug_assert!(report.run.ticks <= per_block);
         }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied()
+    };
+    let largest = |v: &[f64]| v.iter().copied().reduce(f64::max);
+    for (arm, o) in arms.iter_mut().zip(own.iter_mut()) {
+        arm.tick_compute_p50_us = median(&mut o[0]);
+        arm.tick_compute_p99_us = largest(&o[1]);
+        arm.tick_and_publish_p50_us = median(&mut o[2]);
+        arm.tick_and_publish_p99_us = largest(&o[3]);
     }
     for (arm, s) in arms.iter_mut().zip(samples.iter_mut()) {
         s.sort_unstable();

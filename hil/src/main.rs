@@ -187,6 +187,11 @@ struct SilArgs {
     /// are written (mode 0600) to this directory.
     #[arg(long, value_name = "DIR")]
     secure: Option<PathBuf>,
+    /// Zenoh's standard unicast transport (a transmit task per link, QoS priorities)
+    /// instead of the low-latency one, which writes each publication from the publishing
+    /// thread.
+    #[arg(long)]
+    standard_transport: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -218,6 +223,11 @@ struct LatencyArgs {
     /// Each autopilot's `Status` rate: every this many ticks (10: once a second at 10 Hz).
     #[arg(long, default_value_t = 10)]
     status_every: u64,
+    /// Zenoh's standard unicast transport (a transmit task per link, QoS priorities)
+    /// instead of the low-latency one, which writes each publication from the publishing
+    /// thread.
+    #[arg(long)]
+    standard_transport: bool,
     /// Hold the kernel's PM QoS CPU latency at 0 for the measurement (`/dev/cpu_dma_latency`):
     /// idle CPUs poll instead of halting, the usual real-time host setting. Needs write
     /// access to the device.
@@ -258,6 +268,7 @@ fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
         security: None,
         echo: false,
         status_every: a.status_every,
+        low_latency: !a.standard_transport,
     };
     // The request holds while the file stays open.
     let _qos = if a.idle_poll {
@@ -352,6 +363,7 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
         },
         echo: false,
         status_every: 1,
+        low_latency: !a.standard_transport,
     };
     let mut recorder = match &a.record {
         Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),

@@ -28,6 +28,8 @@ pub struct Fleet {
     pub no_shield: bool,
     /// Extra arguments for every autopilot (e.g. credentials).
     pub extra_args: Vec<String>,
+    /// Zenoh's low-latency transport on the simulator and every autopilot.
+    pub low_latency: bool,
     /// Longest wait for every autopilot to come alive.
     pub start_timeout: Duration,
     /// Authentication and access control of the SIL network (none: open loopback).
@@ -100,6 +102,7 @@ pub fn run(
             NetConfig::loopback_peer(Some(format!("tcp/127.0.0.1:{port}")), vec![])
         }
     };
+    net.low_latency |= fleet.low_latency;
     if let Some(sec) = &fleet.security {
         anyhow::ensure!(
             sec.vessels as usize >= usvs,
@@ -143,6 +146,9 @@ pub fn run(
         }
         if let Some(sec) = &fleet.security {
             p.arg("--zenoh-config").arg(sec.vessel_config(v));
+        }
+        if fleet.low_latency {
+            p.arg("--low-latency");
         }
         let child = p
             .spawn()

@@ -32,6 +32,11 @@ pub struct NetConfig {
     /// A full zenoh configuration file (JSON5) applied first; the fields above are
     /// applied on top of it (e.g. an access-control list lives there).
     pub config_file: Option<PathBuf>,
+    /// Zenoh's low-latency unicast transport: a publication is written to the link from
+    /// the publishing thread instead of being handed to a transmit task, which saves a
+    /// thread wake-up per message. Both ends of a link must have it; it replaces the
+    /// QoS priorities (off with it).
+    pub low_latency: bool,
 }
 
 /// A setting zenoh refused, with the key it was given for.
@@ -97,6 +102,10 @@ impl NetConfig {
         set("scouting/multicast/enabled", self.multicast.to_string())?;
         set("connect/endpoints", json_list(&self.connect))?;
         set("listen/endpoints", json_list(&self.listen))?;
+        if self.low_latency {
+            set("transport/unicast/lowlatency", "true".into())?;
+            set("transport/unicast/qos/enabled", "false".into())?;
+        }
         if let Some((user, password)) = &self.credentials {
             set("transport/auth/usrpwd/user", json_str(user))?;
             set("transport/auth/usrpwd/password", json_str(password))?;
@@ -148,6 +157,22 @@ mod tests {
         assert_eq!(get("listen/endpoints"), "[\"tcp/127.0.0.1:7999\"]");
         assert_eq!(get("connect/endpoints"), "[\"tcp/127.0.0.1:7998\"]");
         assert_eq!(get("transport/auth/usrpwd/user"), "\"sim\"");
+        assert_eq!(get("transport/unicast/lowlatency"), "false");
+        assert_eq!(get("transport/unicast/qos/enabled"), "true");
+        let low = NetConfig {
+            low_latency: true,
+            ..n
+        };
+        let cfg = low.zenoh_config().unwrap();
+        assert_eq!(
+            cfg.get_json("transport/unicast/lowlatency").unwrap(),
+            "true"
+        );
+        assert_eq!(
+            cfg.get_json("transport/unicast/qos/enabled").unwrap(),
+            "false",
+            "zenoh refuses low latency with QoS on"
+        );
     }
 
     #[test]

@@ -274,6 +274,7 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
         security: Some(sec.clone()),
         echo: false,
         status_every: 1,
+        low_latency: true,
     };
 
     // The impostor: vessel 1's valid credentials, forging vessel 0's commands at up to 2 kHz

@@ -59,6 +59,7 @@ fn fleet(policy: &Path) -> Fleet {
         security: None,
         echo: false,
         status_every: 1,
+        low_latency: true,
     }
 }
 

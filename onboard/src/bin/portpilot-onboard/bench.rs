@@ -69,9 +69,15 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut buf = vec![0u8; SensorFrame::WIRE_LEN];
     let mut last = Command::default();
     let (mut overrides, mut failsafe) = (0u64, 0u64);
+    // The eviction buffer; one write per cache line of it before each tick.
+    let mut evict = vec![0u8; args.cold_mib << 20];
     let before = allocations();
     for k in 0..warmup + args.ticks {
         src.next(&last, &mut buf)?;
+        for line in evict.chunks_exact_mut(64) {
+            line[0] = line[0].wrapping_add(1);
+        }
+        std::hint::black_box(&mut evict);
         let now_ns = k as u64 * 500_000_000;
         count_on_this_thread(true);
         let t0 = Instant::now();
@@ -99,6 +105,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mean = times.iter().sum::<u64>() as f64 / times.len() as f64 / 1e3;
     let out = serde_json::json!({
         "ticks": args.ticks,
+        "cold_mib": args.cold_mib,
         "source": match &args.frames {
             None => format!("scene seed {}", args.seed),
             Some(p) => p.display().to_string(),

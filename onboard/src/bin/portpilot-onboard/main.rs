@@ -15,6 +15,7 @@ mod bench;
 mod echo;
 mod run;
 mod scene;
+mod timing;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -110,6 +111,9 @@ pub struct RunArgs {
     /// A zenoh configuration file (JSON5) applied before the options above.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
+    /// Zenoh's low-latency transport (the peer must use it too; QoS priorities off).
+    #[arg(long)]
+    pub low_latency: bool,
     /// Let the policy command the vessel without the safety shield (comparisons only).
     #[arg(long)]
     pub no_shield: bool,
@@ -132,6 +136,7 @@ impl RunArgs {
             credentials: self.user.clone().zip(self.password.clone()),
             credentials_file: None,
             config_file: self.zenoh_config.clone(),
+            low_latency: self.low_latency,
         }
     }
 }
@@ -152,6 +157,11 @@ pub struct BenchArgs {
     /// `SensorFrame` wire messages for one vessel.
     #[arg(long)]
     pub frames: Option<PathBuf>,
+    /// Before every tick, write this many MiB of other memory, so that each tick starts
+    /// with the autopilot's weights and state out of the caches, as on a computer shared
+    /// with other processes (0: the tick runs hot, back to back).
+    #[arg(long, default_value_t = 0)]
+    pub cold_mib: usize,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,

@@ -33,6 +33,8 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
 use std::time::{Duration, Instant};
 
+use crate::timing::Histogram;
+
 use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, FrameInput};
 use portpilot_protocol::keys::{self, Topic};
@@ -129,6 +131,9 @@ struct TickReport {
     dropped_out: u64,
     encode_errors: u64,
     publish_errors: u64,
+    /// [`TickLoop::compute`] and [`TickLoop::compute_and_send`] as summaries.
+    compute_us: serde_json::Value,
+    compute_and_send_us: serde_json::Value,
 }
 
 /// Where encoded messages go.
@@ -202,16 +207,37 @@ struct TickLoop {
     status_every: u64,
     max_ticks: Option<u64>,
     rx: [u8; RX_CAP],
+    /// Each tick's computation (decode, failsafe, network, shield).
+    compute: Histogram,
+    /// Each tick's computation and the hand-over of its messages (the publication on
+    /// the frame schedule, the queue on the deadline schedule).
+    compute_and_send: Histogram,
 }
 
 impl TickLoop {
-    fn emit(&mut self, cmd: &Command, compute: Duration, overrun: bool) {
+    /// Sends a tick's command (and status, when due); `start` is when the tick began.
+    fn emit(&mut self, cmd: &Command, start: Instant, overrun: bool) {
+        let compute = start.elapsed();
         self.ap.record_timing(compute.as_nanos() as u64, overrun);
+        self.compute.record(compute);
         self.out.send(OutTopic::Cmd, cmd);
         let ticks = self.ap.status().ticks;
         if self.status_every > 0 && ticks.is_multiple_of(self.status_every) {
             let st = self.ap.status();
             self.out.send(OutTopic::Status, &st);
+        }
+        self.compute_and_send.record(start.elapsed());
+    }
+
+    /// The end-of-run figures (the I/O thread's publish errors are added by its owner).
+    fn report(&self) -> TickReport {
+        TickReport {
+            status: self.ap.status(),
+            dropped_out: self.out.dropped,
+            encode_errors: self.out.encode_errors,
+            publish_errors: self.out.publish_errors(),
+            compute_us: self.compute.summary(),
+            compute_and_send_us: self.compute_and_send.summary(),
         }
     }
 
@@ -240,10 +266,9 @@ impl TickLoop {
                 None => FrameInput::Nothing,
             };
             let cmd = self.ap.tick(now_ns, input);
-            let compute = start.elapsed();
             // Overrun: this tick began after the next deadline had already passed.
             let overrun = start >= deadline + self.period;
-            self.emit(&cmd, compute, overrun);
+            self.emit(&cmd, start, overrun);
             k += 1;
             // Skip deadlines already missed rather than running them back to back.
             let after = Instant::now();
@@ -274,7 +299,7 @@ impl FrameDriver {
         self.armed = true;
         let cmd = self.tl.ap.tick_on_arrival(bytes);
         self.last_tick = start;
-        self.tl.emit(&cmd, start.elapsed(), false);
+        self.tl.emit(&cmd, start, false);
     }
 
     /// Ticks with nothing if the watchdog has expired; how long until it next may.
@@ -292,7 +317,7 @@ impl FrameDriver {
         let start = Instant::now();
         let cmd = self.tl.ap.tick_watchdog(since.as_nanos() as u64);
         self.last_tick = start;
-        self.tl.emit(&cmd, start.elapsed(), false);
+        self.tl.emit(&cmd, start, false);
         watchdog
     }
 }
@@ -378,6 +403,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         status_every: args.status_every,
         max_ticks: args.max_ticks,
         rx: [0; RX_CAP],
+        compute: Histogram::new(),
+        compute_and_send: Histogram::new(),
     };
     eprintln!(
         "portpilot-onboard: vessel {v}: {} schedule, tick {} ms, shield {}",
@@ -409,12 +436,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 .name("tick".into())
                 .spawn(move || {
                     tl.deadline();
-                    TickReport {
-                        status: tl.ap.status(),
-                        dropped_out: tl.out.dropped,
-                        encode_errors: tl.out.encode_errors,
-                        publish_errors: 0,
-                    }
+                    tl.report()
                 })
                 .context("cannot start the tick thread")?;
             let mut report = ticker
@@ -456,13 +478,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 thread::sleep(next.min(Duration::from_millis(50)));
             }
             let g = lock(&driver);
-            let report = TickReport {
-                status: g.tl.ap.status(),
-                dropped_out: g.tl.out.dropped,
-                encode_errors: g.tl.out.encode_errors,
-                publish_errors: g.tl.out.publish_errors(),
-            };
-            (sub, token, report, g.received)
+            (sub, token, g.tl.report(), g.received)
         }
     };
     drop(token);
@@ -493,6 +509,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         "outgoing_dropped": report.dropped_out,
         "encode_errors": report.encode_errors,
         "publish_errors": report.publish_errors,
+        "tick_compute_us": report.compute_us,
+        "tick_compute_and_send_us": report.compute_and_send_us,
     });
     println!("{out}");
     eprintln!(

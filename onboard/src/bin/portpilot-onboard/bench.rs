@@ -48,9 +48,50 @@ fn percentile(sorted: &[u64], q: f64) -> f64 {
 /// Runs the bench and prints its figures.
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.ticks > 0, "--ticks must be positive");
-    let mut ap = load(&args.policy, autopilot_config(0, 500, true))?;
-    let mut src = match &args.frames {
-        None => Source::Scene(Scene::new(args.seed)),
+    anyhow::ensure!(args.autopilots > 0, "--autopilots must be positive");
+    let mut fleet = Vec::with_capacity(args.autopilots);
+    for i in 0..args.autopilots {
+        fleet.push((
+            load(&args.policy, autopilot_config(0, 500, true))?,
+            source(args, i as u64)?,
+            Command::default(),
+        ));
+    }
+    let warmup = (args.ticks / 10).max(100);
+    let mut times = Vec::with_capacity(args.ticks);
+    let mut buf = vec![0u8; SensorFrame::WIRE_LEN];
+    let (mut overrides, mut failsafe) = (0u64, 0u64);
+    // The eviction buffer; one write per cache line of it before each tick.
+    let mut evict = vec![0u8; args.cold_mib << 20];
+    let before = allocations();
+    for k in 0..warmup + args.ticks {
+        let (ap, src, last) = &mut fleet[k % args.autopilots];
+        src.next(last, &mut buf)?;
+        for line in evict.chunks_exact_mut(64) {
+            line[0] = line[0].wrapping_add(1);
+        }
+        std::hint::black_box(&mut evict);
+        let now_ns = (k / args.autopilots) as u64 * 500_000_000;
+        count_on_this_thread(true);
+        let t0 = Instant::now();
+        let cmd = ap.tick(now_ns, FrameInput::Bytes(&buf));
+        let dt = t0.elapsed();
+        count_on_this_thread(false);
+        *last = cmd;
+        if k >= warmup {
+            times.push(dt.as_nanos() as u64);
+            overrides += u64::from(cmd.mode == Mode::ShieldOverride);
+            failsafe += u64::from(cmd.mode == Mode::Failsafe);
+        }
+    }
+    let in_loop = allocations() - before;
+    report(args, times, in_loop, before, overrides, failsafe)
+}
+
+/// The frame source of the `i`-th autopilot of the bench.
+fn source(args: &BenchArgs, i: u64) -> anyhow::Result<Source> {
+    Ok(match &args.frames {
+        None => Source::Scene(Scene::new(args.seed + i)),
         Some(path) => {
             let bytes = std::fs::read(path)
                 .with_context(|| format!("cannot read frames {}", path.display()))?;
@@ -63,35 +104,17 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             );
             Source::File { bytes, next: 0 }
         }
-    };
-    let warmup = (args.ticks / 10).max(100);
-    let mut times = Vec::with_capacity(args.ticks);
-    let mut buf = vec![0u8; SensorFrame::WIRE_LEN];
-    let mut last = Command::default();
-    let (mut overrides, mut failsafe) = (0u64, 0u64);
-    // The eviction buffer; one write per cache line of it before each tick.
-    let mut evict = vec![0u8; args.cold_mib << 20];
-    let before = allocations();
-    for k in 0..warmup + args.ticks {
-        src.next(&last, &mut buf)?;
-        for line in evict.chunks_exact_mut(64) {
-            line[0] = line[0].wrapping_add(1);
-        }
-        std::hint::black_box(&mut evict);
-        let now_ns = k as u64 * 500_000_000;
-        count_on_this_thread(true);
-        let t0 = Instant::now();
-        let cmd = ap.tick(now_ns, FrameInput::Bytes(&buf));
-        let dt = t0.elapsed();
-        count_on_this_thread(false);
-        last = cmd;
-        if k >= warmup {
-            times.push(dt.as_nanos() as u64);
-            overrides += u64::from(cmd.mode == Mode::ShieldOverride);
-            failsafe += u64::from(cmd.mode == Mode::Failsafe);
-        }
-    }
-    let in_loop = allocations() - before;
+    })
+}
+
+fn report(
+    args: &BenchArgs,
+    mut times: Vec<u64>,
+    in_loop: u64,
+    before: u64,
+    overrides: u64,
+    failsafe: u64,
+) -> anyhow::Result<()> {
     // The counter is live: one deliberate allocation with counting on is seen.
     count_on_this_thread(true);
     let probe = std::hint::black_box(vec![0u8; 64]);
@@ -106,6 +129,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let out = serde_json::json!({
         "ticks": args.ticks,
         "cold_mib": args.cold_mib,
+        "autopilots": args.autopilots,
         "source": match &args.frames {
             None => format!("scene seed {}", args.seed),
             Some(p) => p.display().to_string(),

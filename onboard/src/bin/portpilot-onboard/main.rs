@@ -162,6 +162,11 @@ pub struct BenchArgs {
     /// with other processes (0: the tick runs hot, back to back).
     #[arg(long, default_value_t = 0)]
     pub cold_mib: usize,
+    /// Autopilots in this process, each with its own weights and frame stream, ticked
+    /// in turn (as when one computer hosts this many vessels' autopilots); `--ticks`
+    /// counts the ticks of all of them.
+    #[arg(long, default_value_t = 1)]
+    pub autopilots: usize,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,

@@ -26,6 +26,16 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 
+/// The shield that judges `r_risk`: the onboard autopilot's, with its defaults.
+fn shield() -> portpilot_onboard::shield::Shield {
+    match portpilot_onboard::shield::Shield::new(Default::default()) {
+        Ok(s) => s,
+        // The defaults are checked by the onboard crate's tests; failing here is a
+        // build defect, reported loudly.
+        Err(e) => panic!("the default shield configuration is invalid: {e}"),
+    }
+}
+
 /// Seed of episode `k` of world `env` under a base seed (SplitMix64 finaliser).
 pub fn episode_seed(base: u64, env: u64, k: u64) -> u64 {
     let mut z =
@@ -56,6 +66,10 @@ struct Chunk {
     /// The frame each agent's latest observation was built from, `[agents]`.
     frames: Vec<SensorFrame>,
     demands: Vec<Demand>,
+    /// The onboard safety shield, as the judge of `r_risk` (see the reward module).
+    shield: Box<portpilot_onboard::shield::Shield>,
+    /// `r_risk` of each USV of the world being stepped.
+    risk: Vec<f64>,
     /// Whether `actions` hold physical demands (yaw rate rad/s, surge m/s) this step
     /// rather than normalised actions.
     physical: bool,
@@ -129,15 +143,37 @@ impl Chunk {
                         surge: f64::from(surge),
                     };
                 }
+                let active = world.usvs.get(i).is_some_and(|u| u.active);
                 if let Some(v) = self.valid.get_mut(a) {
-                    *v = world.usvs.get(i).is_some_and(|u| u.active);
+                    *v = active;
+                }
+                let rc = &world.cfg.reward;
+                let risk = match self.frames.get(a) {
+                    Some(f)
+                        if active
+                            && (rc.lambda_risk > 0.0 || rc.lambda_risk_land > 0.0)
+                            && rc.variant.has_safety() =>
+                    {
+                        let a = self.shield.assess(f, yaw_rate, surge);
+                        let short = |m: f32| f64::from((1.0 - m).clamp(0.0, 1.0));
+                        -rc.lambda_risk * short(a.vessel) - rc.lambda_risk_land * short(a.land)
+                    }
+                    _ => 0.0,
+                };
+                if let Some(r) = self.risk.get_mut(i) {
+                    *r = risk;
                 }
             }
             world.step(&self.demands);
             for i in 0..usvs {
                 let a = w * usvs + i;
                 if let Some(r) = self.rewards.get_mut(a) {
-                    *r = world.rewards.get(i).copied().unwrap_or(0.0) as f32;
+                    let base = world.rewards.get(i).copied().unwrap_or(0.0);
+                    *r = match self.risk.get(i).copied() {
+                        // Off, the reward is the world's to the bit.
+                        Some(risk) if risk != 0.0 => (base + risk) as f32,
+                        _ => base as f32,
+                    };
                 }
                 if let Some(d) = self.done.get_mut(a) {
                     *d = world.just_done.get(i).copied().unwrap_or(false);
@@ -337,6 +373,8 @@ impl Batch {
                 frame: SensorFrame::default(),
                 frames: vec![SensorFrame::default(); agents],
                 physical: false,
+                shield: Box::new(shield()),
+                risk: vec![0.0; usvs],
                 demands: vec![
                     Demand {
                         yaw_rate: 0.0,

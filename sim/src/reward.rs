@@ -17,6 +17,10 @@
 //!     vessel is ahead of the own beam (longitudinal clearance, Rule 13);
 //!   - parallel: `-w_reg * iota` (lateral spacing).
 //! * `r_prox = -lambda_prox * (1 - d / d_min)` for the nearest vessel at `d < d_min`.
+//! * `r_risk = -lambda_risk * clamp(1 - m_v, 0, 1) - lambda_risk_land * clamp(1 - m_l, 0,
+//!   1)`, `m_v`, `m_l` the onboard safety shield's vessel and land margins of the command
+//!   just given (see [`RewardConfig::lambda_risk`]): added by the batch, which holds the
+//!   frame the command was chosen on.
 //! * Terminal: `+1` goal, `-1` collision or leaving navigable water, `-0.6` timeout.
 //!
 //! The paper gives the form but not the coefficients. At `lambda_yaw = 1` the per-tick
@@ -38,6 +42,13 @@ pub enum RewardVariant {
     DistanceOnly,
 }
 
+impl RewardVariant {
+    /// Whether the variant has the safety terms (`r_prox`, `r_risk`).
+    pub fn has_safety(self) -> bool {
+        !matches!(self, Self::DistanceOnly)
+    }
+}
+
 /// Reward weights. Defaults documented per field.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -54,6 +65,16 @@ pub struct RewardConfig {
     pub lambda_prox: f64,
     /// `d_min`, proximity threshold, m (centre to centre). Default 10 m.
     pub d_min: f64,
+    /// `lambda_risk`, weight of the predicted vessel-risk penalty `-lambda_risk *
+    /// clamp(1 - m_v, 0, 1)`, `m_v` the safety shield's vessel margin of the command just
+    /// given (the smallest normalised ship-domain distance of its predicted track over
+    /// the shield's horizon, `>= 1` safe): the ship-domain intrusion of `r_reg`, seen
+    /// ahead. Part of the safety terms (composite and COLREGs-only rewards). Default 0
+    /// (off: the paper's reward has no such term).
+    pub lambda_risk: f64,
+    /// `lambda_risk_land`, the same for the shield's land margin `m_l` (clearance from
+    /// radar returns and boundary in units of its land margin). Default 0 (off).
+    pub lambda_risk_land: f64,
     /// Terminal reward for reaching the goal. Default +1.
     pub success: f64,
     /// Terminal reward for a collision or leaving navigable water. Default -1.
@@ -71,6 +92,8 @@ impl Default for RewardConfig {
             w_reg: 0.05,
             lambda_prox: 0.05,
             d_min: 10.0,
+            lambda_risk: 0.0,
+            lambda_risk_land: 0.0,
             success: 1.0,
             collision: -1.0,
             timeout: -0.6,

@@ -471,3 +471,56 @@ fn a_starboard_turn_in_a_head_on_encounter_complies_with_rule_14() {
     assert_eq!(e.compliant[Encounter::HeadOn.index()], 1, "{e:?}");
     assert!(e.min_pass_m.unwrap() > 8.0, "{e:?}");
 }
+
+/// The reward of one tick of `demand` (yaw rate, surge) in the basin, with the target
+/// 50 m dead ahead and closing, under `reward`.
+fn basin_reward(reward: portpilot_sim::reward::RewardConfig, demand: [f32; 2]) -> f32 {
+    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(BASIN).unwrap());
+    let cfg = WorldConfig {
+        reward,
+        ..WorldConfig::default()
+    };
+    let mut b = Batch::from_scenario(sc, &cfg, ActionSpec::default(), 1, 1, 3);
+    b.step_demands(&demand);
+    b.rewards[0]
+}
+
+#[test]
+fn the_risk_term_penalises_a_command_whose_predicted_track_meets_a_vessel() {
+    use portpilot_sim::reward::{RewardConfig, RewardVariant};
+    let off = RewardConfig {
+        lambda_risk: 0.0,
+        lambda_risk_land: 0.0,
+        ..RewardConfig::default()
+    };
+    let on = RewardConfig {
+        lambda_risk: 0.05,
+        ..RewardConfig::default()
+    };
+    assert_eq!(
+        basin_reward(off, [0.0, 2.0]),
+        basin_reward(RewardConfig::default(), [0.0, 2.0]),
+        "off by default"
+    );
+    // Standing on at speed into the head-on target: the shield's prediction meets it
+    // well inside the horizon, so the term is (nearly) its full weight.
+    let ahead = [0.0, 2.0];
+    let risk = basin_reward(on, ahead) - basin_reward(off, ahead);
+    assert!(
+        risk < -0.5 * on.lambda_risk as f32 && risk >= -on.lambda_risk as f32 - 1e-6,
+        "{risk}"
+    );
+    // Stopped and turning away, the prediction stays clear: nothing is charged.
+    let away = [-0.35, 0.0];
+    let calm = basin_reward(on, away) - basin_reward(off, away);
+    assert!(calm > risk, "{calm} vs {risk}");
+    // The distance-only ablation has no safety terms at all.
+    let only = |r: RewardConfig| RewardConfig {
+        variant: RewardVariant::DistanceOnly,
+        ..r
+    };
+    assert_eq!(
+        basin_reward(only(on), ahead),
+        basin_reward(only(off), ahead)
+    );
+}

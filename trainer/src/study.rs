@@ -5,7 +5,8 @@
 //! # Layout of a study directory
 //!
 //! ```text
-//! DIR/study.json                     the resolved configuration (a resumed study must match)
+//! DIR/study.json                     the study's settings and every method's resolved training
+//!                                    configuration (a resumed study must match them exactly)
 //! DIR/runs/<method>/seed<k>/         one training run (checkpoints, metrics.csv, summary.json, policy)
 //! DIR/evals/<method>/seed<k>/<suite>.json   one evaluation (written atomically)
 //! DIR/report.md, DIR/csv/*.csv, DIR/figures/*.{png,svg}
@@ -147,6 +148,25 @@ pub enum Kind {
     Baseline(Box<BaselineConfig>),
     /// The velocity-obstacle controller: nothing to train.
     Classical,
+}
+
+impl Kind {
+    /// The resolved training configuration as JSON (`null` for the controller).
+    ///
+    /// # Errors
+    ///
+    /// Never in practice: every configuration serialises.
+    pub fn config_json(&self) -> Result<serde_json::Value> {
+        Ok(match self {
+            Self::Recurrent(c) => serde_json::to_value(c)?,
+            Self::Baseline(b) => match &**b {
+                BaselineConfig::Ppo(c) => serde_json::to_value(c)?,
+                BaselineConfig::Sac(c) => serde_json::to_value(c)?,
+                BaselineConfig::Ddpg(c) => serde_json::to_value(c)?,
+            },
+            Self::Classical => serde_json::Value::Null,
+        })
+    }
 }
 
 /// One row of the study.
@@ -406,13 +426,23 @@ impl Study {
         let mut saved = cfg.clone();
         saved.methods.clear();
         saved.seeds.clear();
-        let json = serde_json::to_string_pretty(&saved)?;
+        // With every method's resolved training configuration (reward weights included),
+        // so a study is never continued by a version whose defaults have moved.
+        let mut value = serde_json::to_value(&saved)?;
+        let resolved: serde_json::Map<String, serde_json::Value> = methods(&saved)?
+            .iter()
+            .map(|m| Ok((m.id.to_string(), m.kind.config_json()?)))
+            .collect::<Result<_>>()?;
+        value["resolved"] = serde_json::Value::Object(resolved);
+        let json = serde_json::to_string_pretty(&value)?;
         match std::fs::read_to_string(&path) {
             Ok(old) => {
-                let old: StudyConfig = serde_json::from_str(&old)
+                // Compared as written, field by field: a field a later version added is
+                // a difference, not something to fill in with today's default.
+                let old: serde_json::Value = serde_json::from_str(&old)
                     .with_context(|| format!("{} is not a study configuration", path.display()))?;
                 anyhow::ensure!(
-                    old == saved,
+                    old == value,
                     "{} holds a study with another configuration ({}); use another --out",
                     dir.display(),
                     path.display()

@@ -143,8 +143,21 @@ fn quick_study_writes_every_artefact_and_resumes_without_redoing_work() {
     // Another budget in the same directory is refused.
     let other = StudyConfig {
         total_steps: cfg.total_steps * 2,
-        ..cfg
+        ..cfg.clone()
     };
     assert!(Study::open(&dir, other, false).is_err());
+    // So is a study whose file lacks a field this version has: it was run without that
+    // setting, whatever today's default for it is.
+    let path = dir.join("study.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let dropped = v["resolved"]["proposed"]["reward"]
+        .as_object_mut()
+        .and_then(|r| r.remove("d_min"));
+    assert!(dropped.is_some(), "{text}");
+    std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
+    assert!(Study::open(&dir, cfg.clone(), false).is_err());
+    std::fs::write(&path, text).unwrap();
+    assert!(Study::open(&dir, cfg, false).is_ok());
     let _ = std::fs::remove_dir_all(&dir);
 }

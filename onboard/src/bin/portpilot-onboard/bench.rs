@@ -49,11 +49,19 @@ fn percentile(sorted: &[u64], q: f64) -> f64 {
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.ticks > 0, "--ticks must be positive");
     anyhow::ensure!(args.autopilots > 0, "--autopilots must be positive");
+    let frames = frames(args)?;
     let mut fleet = Vec::with_capacity(args.autopilots);
     for i in 0..args.autopilots {
+        let src = match &frames {
+            None => Source::Scene(Scene::new(args.seed + i as u64)),
+            Some(bytes) => Source::File {
+                bytes: bytes.clone(),
+                next: 0,
+            },
+        };
         fleet.push((
             load(&args.policy, autopilot_config(0, 500, true))?,
-            source(args, i as u64)?,
+            src,
             Command::default(),
         ));
     }
@@ -88,10 +96,10 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     report(args, times, in_loop, before, overrides, failsafe)
 }
 
-/// The frame source of the `i`-th autopilot of the bench.
-fn source(args: &BenchArgs, i: u64) -> anyhow::Result<Source> {
+/// The recorded frames of `--frames`, checked (`None`: the built-in scene).
+fn frames(args: &BenchArgs) -> anyhow::Result<Option<Vec<u8>>> {
     Ok(match &args.frames {
-        None => Source::Scene(Scene::new(args.seed + i)),
+        None => None,
         Some(path) => {
             let bytes = std::fs::read(path)
                 .with_context(|| format!("cannot read frames {}", path.display()))?;
@@ -102,7 +110,7 @@ fn source(args: &BenchArgs, i: u64) -> anyhow::Result<Source> {
                 path.display(),
                 bytes.len()
             );
-            Source::File { bytes, next: 0 }
+            Some(bytes)
         }
     })
 }

@@ -24,8 +24,8 @@
 //! shortest path from frame to command, with no thread hand-over on the way. A
 //! watchdog thread ticks with nothing once `watchdog` passes without a frame (armed at
 //! the first frame; `--watchdog-ms 0` turns it off for lockstep runs, where a vessel
-//! must not advance its own clock while the simulator waits). The autopilot's tick allocates nothing on either schedule; only
-//! zenoh's own receive and publish code does.
+//! must not advance its own clock while the simulator waits). The autopilot's tick
+//! allocates nothing on either schedule; only zenoh's own receive and publish code does.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};

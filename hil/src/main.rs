@@ -192,6 +192,11 @@ struct SilArgs {
     /// thread.
     #[arg(long)]
     standard_transport: bool,
+    /// Run the simulator and every autopilot under `SCHED_FIFO` at this priority (1-99)
+    /// with memory locked, as on a real-time vessel computer (needs root or CAP_SYS_NICE
+    /// and CAP_IPC_LOCK).
+    #[arg(long, value_name = "PRIORITY")]
+    realtime: Option<i32>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -236,6 +241,11 @@ struct LatencyArgs {
     /// The `portpilot-onboard` executable (default: next to this one).
     #[arg(long)]
     onboard: Option<PathBuf>,
+    /// Run the simulator and every autopilot under `SCHED_FIFO` at this priority (1-99)
+    /// with memory locked, as on a real-time vessel computer (needs root or CAP_SYS_NICE
+    /// and CAP_IPC_LOCK).
+    #[arg(long, value_name = "PRIORITY")]
+    realtime: Option<i32>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -247,6 +257,7 @@ fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
         a.blocks > 0 && a.ticks_per_block > 0,
         "--blocks and --ticks-per-block must be positive"
     );
+    enter_realtime(a.realtime)?;
     let cfg = NodeConfig {
         source: source(Some(&a.stage), None)?,
         episodes: usize::MAX / 4,
@@ -269,6 +280,7 @@ fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
         echo: false,
         status_every: a.status_every,
         low_latency: !a.standard_transport,
+        realtime: a.realtime,
     };
     // The request holds while the file stays open.
     let _qos = if a.idle_poll {
@@ -319,7 +331,17 @@ fn source(stage: Option<&str>, scenario: Option<&PathBuf>) -> anyhow::Result<Wor
 
 use portpilot_hil::latency::percentile_us;
 
+/// Puts this process under `SCHED_FIFO` before it opens its zenoh session, so that
+/// every thread it starts inherits the policy.
+fn enter_realtime(priority: Option<i32>) -> anyhow::Result<()> {
+    if let Some(p) = priority {
+        portpilot_onboard::realtime::enter(p).context("--realtime")?;
+    }
+    Ok(())
+}
+
 fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
+    enter_realtime(a.realtime)?;
     let src = source(a.stage.as_deref(), a.scenario.as_ref())?;
     let faults = match &a.faults {
         Some(p) => FaultPlan::from_toml(
@@ -364,6 +386,7 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
         echo: false,
         status_every: 1,
         low_latency: !a.standard_transport,
+        realtime: a.realtime,
     };
     let mut recorder = match &a.record {
         Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),

@@ -30,6 +30,10 @@ pub struct Fleet {
     pub extra_args: Vec<String>,
     /// Zenoh's low-latency transport on the simulator and every autopilot.
     pub low_latency: bool,
+    /// Run every autopilot under `SCHED_FIFO` at this priority, with memory locked
+    /// (`portpilot-onboard run --realtime`). The simulator's process enters it itself
+    /// (`portpilot_onboard::realtime::enter`), before opening its session.
+    pub realtime: Option<i32>,
     /// Longest wait for every autopilot to come alive.
     pub start_timeout: Duration,
     /// Authentication and access control of the SIL network (none: open loopback).
@@ -149,6 +153,9 @@ pub fn run(
         }
         if fleet.low_latency {
             p.arg("--low-latency");
+        }
+        if let Some(prio) = fleet.realtime {
+            p.args(["--realtime", &prio.to_string()]);
         }
         let child = p
             .spawn()

@@ -16,6 +16,7 @@
 //! * [`domain`], [`colreg`]: ship domain and COLREG encounter geometry (also used by the
 //!   simulator).
 //! * `node` (feature `node`): zenoh session settings shared by every portpilot process.
+//! * `realtime` (feature `node`): `SCHED_FIFO` and locked memory for control processes.
 //!   The binary `portpilot-onboard` (`src/bin/portpilot-onboard/`) wraps the core in its
 //!   zenoh I/O thread and fixed-tick loop.
 
@@ -37,6 +38,8 @@ pub mod lstm;
 #[cfg(feature = "node")]
 pub mod node;
 pub mod policy;
+#[cfg(feature = "node")]
+pub mod realtime;
 pub mod shield;
 
 pub use autopilot::{Autopilot, AutopilotConfig, FrameInput};

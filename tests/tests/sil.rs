@@ -60,6 +60,7 @@ fn fleet(policy: &Path) -> Fleet {
         echo: false,
         status_every: 1,
         low_latency: true,
+        realtime: None,
     }
 }
 

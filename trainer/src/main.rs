@@ -80,6 +80,12 @@ enum Cmd {
         /// Write the report from what is finished, running nothing.
         #[arg(long)]
         report_only: bool,
+        /// Afterwards, copy the study's resumable state (configuration, evaluations, run
+        /// records and metrics; no checkpoints, and only the proposed method's policies)
+        /// to this directory, small enough to keep with the sources; continue from a copy
+        /// of it with --out.
+        #[arg(long, value_name = "DIR")]
+        archive: Option<PathBuf>,
     },
     /// Trains a comparison baseline (plain PPO, SAC or DDPG) and writes its actor
     /// (`actor.ppma`), `metrics.csv` and `summary.json` (last) to OUT.
@@ -206,6 +212,7 @@ fn main() -> Result<()> {
             methods,
             seeds,
             report_only,
+            archive,
         } => {
             let mut cfg = match (&config, quick) {
                 (Some(p), _) => {
@@ -222,8 +229,13 @@ fn main() -> Result<()> {
             if !seeds.is_empty() {
                 cfg.seeds = seeds;
             }
-            let report = Study::open(&out, cfg, true)?.run(report_only)?;
+            let study = Study::open(&out, cfg, true)?;
+            let report = study.run(report_only)?;
             eprintln!("report: {}", report.display());
+            if let Some(dest) = archive {
+                let n = study.archive(&dest)?;
+                eprintln!("archive: {n} files in {}", dest.display());
+            }
             Ok(())
         }
         Cmd::Baseline {

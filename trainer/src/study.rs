@@ -478,11 +478,21 @@ impl Study {
         }
     }
 
-    /// The record of `m`'s finished run with `seed`, if there is one.
+    /// The record of `m`'s finished run with `seed`, if there is one: its paths resolved
+    /// against the run's directory, so a study directory can be moved or archived. A run
+    /// whose artefact was pruned from an archive still counts as finished once every suite
+    /// of its method has a saved evaluation.
     pub fn finished_run(&self, m: &Method, seed: u64) -> Option<TrainRecord> {
-        let t = std::fs::read_to_string(self.run_dir(m, seed).join("study-run.json")).ok()?;
-        let r: TrainRecord = serde_json::from_str(&t).ok()?;
-        r.artefact.is_file().then_some(r)
+        let dir = self.run_dir(m, seed);
+        let t = std::fs::read_to_string(dir.join("study-run.json")).ok()?;
+        let mut r: TrainRecord = serde_json::from_str(&t).ok()?;
+        r.artefact = dir.join(&r.artefact);
+        r.metrics = dir.join(&r.metrics);
+        let evaluated = m
+            .suites
+            .iter()
+            .all(|s| self.eval_path(m.id, seed, s).is_file());
+        (r.artefact.is_file() || evaluated).then_some(r)
     }
 
     /// A saved evaluation, if there is one.
@@ -571,9 +581,16 @@ impl Study {
                 }
             }
         };
+        // Saved with paths relative to the run's directory.
+        let relative = |p: &Path| p.strip_prefix(&out).unwrap_or(p).to_path_buf();
+        let saved = TrainRecord {
+            artefact: relative(&record.artefact),
+            metrics: relative(&record.metrics),
+            ..record.clone()
+        };
         write_atomic(
             &record_path,
-            serde_json::to_string_pretty(&record)?.as_bytes(),
+            serde_json::to_string_pretty(&saved)?.as_bytes(),
         )?;
         Ok(Some(record))
     }
@@ -642,6 +659,72 @@ impl Study {
             ),
         );
         Ok(r)
+    }
+
+    /// Copies the study's resumable state to `dest`: the configuration, every saved
+    /// evaluation, and each finished run's record, summary and metrics — without
+    /// checkpoints, and without trained artefacts except the proposed method's (which the
+    /// report's trajectory figures replay). `study --out` on a copy of `dest` continues the
+    /// study and rewrites the same report. Returns the number of files copied.
+    ///
+    /// # Errors
+    ///
+    /// If a file cannot be read or written.
+    pub fn archive(&self, dest: &Path) -> Result<usize> {
+        fn copy(from: &Path, to: &Path, n: &mut usize) -> Result<()> {
+            if let Some(d) = to.parent() {
+                std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+            }
+            std::fs::copy(from, to)
+                .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
+            *n += 1;
+            Ok(())
+        }
+        fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+            for e in std::fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))? {
+                let p = e?.path();
+                if p.is_dir() {
+                    if p.file_name().is_some_and(|n| n != "checkpoints") {
+                        walk(&p, out)?;
+                    }
+                } else {
+                    out.push(p);
+                }
+            }
+            Ok(())
+        }
+        anyhow::ensure!(
+            dest != self.dir,
+            "the archive must go to another directory than the study"
+        );
+        let mut n = 0;
+        copy(
+            &self.dir.join("study.json"),
+            &dest.join("study.json"),
+            &mut n,
+        )?;
+        let mut files = Vec::new();
+        for sub in ["evals", "runs"] {
+            let d = self.dir.join(sub);
+            if d.is_dir() {
+                walk(&d, &mut files)?;
+            }
+        }
+        files.sort();
+        for f in files {
+            let rel = f.strip_prefix(&self.dir)?;
+            let kept = match rel.components().nth(1) {
+                _ if rel.starts_with("evals") => true,
+                Some(m) if m.as_os_str() == "proposed" => true,
+                _ => f.file_name().is_some_and(|n| {
+                    n == "study-run.json" || n == "summary.json" || n == "metrics.csv"
+                }),
+            };
+            if kept {
+                copy(&f, &dest.join(rel), &mut n)?;
+            }
+        }
+        Ok(n)
     }
 
     /// Runs everything not yet done (with `report_only`, nothing: the report shows what

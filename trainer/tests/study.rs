@@ -158,6 +158,43 @@ fn quick_study_writes_every_artefact_and_resumes_without_redoing_work() {
     std::fs::write(&path, serde_json::to_string(&v).unwrap()).unwrap();
     assert!(Study::open(&dir, cfg.clone(), false).is_err());
     std::fs::write(&path, text).unwrap();
-    assert!(Study::open(&dir, cfg, false).is_ok());
+    let study = Study::open(&dir, cfg.clone(), false).unwrap();
+
+    // The archive: small, without checkpoints or other methods' policies, and a moved
+    // copy of it is a finished study that rewrites the same tables and trains nothing.
+    study.run(false).unwrap(); // redoes the evaluation dropped above
+    assert!(lost_eval.is_file());
+    let archive = out_dir("archive");
+    let copied = study.archive(&archive).unwrap();
+    assert!(copied > want, "{copied} files");
+    assert!(!archive.join("runs/proposed/seed1/checkpoints").exists());
+    assert!(!archive.join("runs/sac/seed1/actor.ppma").exists());
+    assert!(archive.join("runs/sac/seed1/metrics.csv").is_file());
+    assert!(
+        archive
+            .join("runs/proposed/seed1/policy.safetensors")
+            .is_file()
+    );
+    let moved = out_dir("moved");
+    std::fs::rename(&archive, &moved).unwrap();
+    let resumed = Study::open(&moved, cfg, false).unwrap();
+    resumed.run(false).unwrap();
+    for f in [
+        "evaluations.csv",
+        "summary.csv",
+        "training.csv",
+        "convergence.csv",
+    ] {
+        assert_eq!(
+            std::fs::read_to_string(moved.join("csv").join(f)).unwrap(),
+            std::fs::read_to_string(dir.join("csv").join(f)).unwrap(),
+            "{f} from the archive"
+        );
+    }
+    assert!(
+        !moved.join("runs/sac/seed1/actor.ppma").exists(),
+        "nothing is retrained from the archive"
+    );
     let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(&moved);
 }

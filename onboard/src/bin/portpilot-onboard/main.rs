@@ -114,6 +114,11 @@ pub struct RunArgs {
     /// Zenoh's low-latency transport (the peer must use it too; QoS priorities off).
     #[arg(long)]
     pub low_latency: bool,
+    /// Run under `SCHED_FIFO` at this priority (1-99) with every page locked in memory,
+    /// ahead of all time-shared work on the computer (needs root or CAP_SYS_NICE and
+    /// CAP_IPC_LOCK).
+    #[arg(long, value_name = "PRIORITY")]
+    pub realtime: Option<i32>,
     /// Let the policy command the vessel without the safety shield (comparisons only).
     #[arg(long)]
     pub no_shield: bool,
@@ -231,11 +236,20 @@ fn check(policy: &PathBuf, tick_ms: u64) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Enters real-time scheduling when asked, before zenoh starts any thread, so that
+/// every thread of the process inherits it.
+fn realtime(args: &RunArgs) -> anyhow::Result<()> {
+    if let Some(p) = args.realtime {
+        portpilot_onboard::realtime::enter(p).context("--realtime")?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
-        Cmd::Run(args) => run::run(&args),
-        Cmd::Echo(args) => echo::echo(&args),
+        Cmd::Run(args) => realtime(&args).and_then(|()| run::run(&args)),
+        Cmd::Echo(args) => realtime(&args).and_then(|()| echo::echo(&args)),
         Cmd::Bench(args) => bench::bench(&args),
         Cmd::Check { policy, tick_ms } => check(&policy, tick_ms),
     };

@@ -94,9 +94,14 @@ pub struct TrainConfig {
     /// Episode budget per curriculum stage (1a, 1b, 2a, 2b; the last stage runs to the end).
     pub stage_episode_budget: [u64; 4],
     /// Fraction of the worlds that, once the curriculum reaches its last stage, keep
-    /// running the earlier stages' hardest sub-stages (2b, 1b in turn), so the shared
-    /// policy does not forget them (rehearsal). 0 disables.
+    /// running earlier stages (`rehearse`, in turn), so the shared policy does not
+    /// forget them (rehearsal). 0 disables. Default 0.5 (`docs/stage2.md`: it takes
+    /// stage 2's collisions from 7.2-8.4 % to 4.5-5.3 % over two seeds).
     pub rehearsal: f64,
+    /// The curriculum stages rehearsed, in turn over the rehearsing worlds. Default
+    /// `["2b"]`, the dense-traffic stage: stage 1 needs no rehearsal (99 % and more
+    /// without it), and a rehearsed 1b world holds one learning USV where 2b holds two.
+    pub rehearse: Vec<String>,
     /// Updates between checkpoints.
     pub checkpoint_every: u64,
     /// Reward weights and variant.
@@ -134,7 +139,8 @@ impl Default for TrainConfig {
             advance_success: 0.8,
             advance_window: 100,
             stage_episode_budget: [2000, 2000, 3000, 3000],
-            rehearsal: 0.25,
+            rehearsal: 0.5,
+            rehearse: vec!["2b".to_string()],
             checkpoint_every: 10,
             reward: RewardConfig::default(),
         }
@@ -188,6 +194,19 @@ impl TrainConfig {
         if !(0.0..1.0).contains(&self.rehearsal) {
             return bad("rehearsal must be in [0, 1)");
         }
+        if self.rehearsal > 0.0 && self.rehearse.is_empty() {
+            return bad("rehearsal needs at least one stage in rehearse");
+        }
+        if let Some(n) = self
+            .rehearse
+            .iter()
+            .find(|n| !portpilot_sim::stage::CURRICULUM.contains(&n.as_str()))
+        {
+            return Err(ConfigError(format!(
+                "rehearse: `{n}` is not a curriculum stage ({})",
+                portpilot_sim::stage::CURRICULUM.join(", ")
+            )));
+        }
         if self.curriculum != Curriculum::Staged
             && portpilot_sim::stage::by_name(&self.fixed_stage).is_none()
         {
@@ -236,5 +255,39 @@ impl TrainConfig {
             self.fc,
             portpilot_protocol::ACTION_DIM as u32,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_valid_and_toml_keeps_every_unnamed_default() {
+        assert_eq!(TrainConfig::default().validate(), Ok(()));
+        let cfg =
+            TrainConfig::from_toml_str("rehearsal = 0.25\nrehearse = [\"2b\", \"1b\"]\n").unwrap();
+        assert_eq!(cfg.rehearse, ["2b", "1b"]);
+        assert_eq!(cfg.rehearsal, 0.25);
+        assert_eq!(
+            TrainConfig {
+                rehearsal: 0.5,
+                rehearse: TrainConfig::default().rehearse,
+                ..cfg
+            },
+            TrainConfig::default()
+        );
+    }
+
+    #[test]
+    fn bad_settings_are_refused_with_what_is_wrong() {
+        let err = |text: &str| TrainConfig::from_toml_str(text).unwrap_err().0;
+        assert!(err("learning_rat = 1e-3\n").contains("learning_rat"));
+        assert!(err("rehearse = [\"3-12v12\"]\n").contains("`3-12v12` is not a curriculum stage"));
+        assert!(err("rehearse = [\"9z\"]\n").contains("`9z`"));
+        assert!(err("rehearse = []\n").contains("rehearse"));
+        assert!(err("rehearsal = 1.0\n").contains("rehearsal must be in [0, 1)"));
+        // Without rehearsal the list is not needed.
+        assert!(TrainConfig::from_toml_str("rehearsal = 0.0\nrehearse = []\n").is_ok());
     }
 }

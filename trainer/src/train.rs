@@ -247,7 +247,9 @@ impl Run {
         } else {
             0
         };
-        let earlier: Vec<&'static portpilot_sim::stage::Stage> = REHEARSED
+        let earlier: Vec<&'static portpilot_sim::stage::Stage> = self
+            .cfg
+            .rehearse
             .iter()
             .filter_map(|n| portpilot_sim::stage::by_name(n))
             .collect();
@@ -719,9 +721,6 @@ fn combine(per_net: &[UpdateStats]) -> UpdateStats {
     }
     out
 }
-
-/// Stages the last curriculum stage rehearses, in turn.
-const REHEARSED: [&str; 2] = ["2b", "1b"];
 
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {

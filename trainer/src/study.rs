@@ -663,9 +663,10 @@ impl Study {
 
     /// Copies the study's resumable state to `dest`: the configuration, every saved
     /// evaluation, and each finished run's record, summary and metrics — without
-    /// checkpoints, and without trained artefacts except the proposed method's (which the
-    /// report's trajectory figures replay). `study --out` on a copy of `dest` continues the
-    /// study and rewrites the same report. Returns the number of files copied.
+    /// checkpoints, runs still in progress, and trained artefacts except the proposed
+    /// method's (which the report's trajectory figures replay). `study --out` on a copy of
+    /// `dest` continues the study and rewrites the same report. Returns the number of
+    /// files copied.
     ///
     /// # Errors
     ///
@@ -713,6 +714,13 @@ impl Study {
         files.sort();
         for f in files {
             let rel = f.strip_prefix(&self.dir)?;
+            // A run still in progress (no record yet) is left out: resuming retrains it.
+            let run_dir: PathBuf = rel.components().take(3).collect();
+            let unfinished =
+                rel.starts_with("runs") && !self.dir.join(run_dir).join("study-run.json").is_file();
+            if unfinished {
+                continue;
+            }
             let kept = match rel.components().nth(1) {
                 _ if rel.starts_with("evals") => true,
                 Some(m) if m.as_os_str() == "proposed" => true,

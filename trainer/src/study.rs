@@ -184,6 +184,13 @@ pub struct Method {
     pub suites: Vec<&'static str>,
 }
 
+impl Method {
+    /// SAC or DDPG: replay-buffer learners whose gradient steps run on one core.
+    pub fn off_policy(&self) -> bool {
+        matches!(&self.kind, Kind::Baseline(b) if !matches!(**b, BaselineConfig::Ppo(_)))
+    }
+}
+
 /// Shrinks a recurrent configuration to toy size.
 fn quick_recurrent(c: &mut TrainConfig) {
     c.buffer_size = 2048;
@@ -595,6 +602,70 @@ impl Study {
         Ok(Some(record))
     }
 
+    /// Trains the unfinished off-policy runs (SAC, DDPG) that seed index `k` is about to
+    /// need, `cfg.threads` at a time, once the other methods' runs of seed `k` are
+    /// finished: their gradient steps run on one core, so one run alone leaves the other
+    /// core idle. When no other method has runs left at later seeds, the later seeds'
+    /// off-policy runs join the same queue, so the cores stay busy to the end.
+    ///
+    /// # Errors
+    ///
+    /// The first failing run's error, after the runs in progress have finished.
+    fn train_off_policy_runs(&self, order: &[&Method], k: usize) -> Result<()> {
+        let pending = |m: &Method, j: usize| {
+            self.seeds_of(m).get(j).is_some_and(|&s| {
+                !matches!(m.kind, Kind::Classical) && self.finished_run(m, s).is_none()
+            })
+        };
+        let (fast, slow): (Vec<&Method>, Vec<&Method>) =
+            order.iter().copied().partition(|m| !m.off_policy());
+        if fast.iter().any(|m| pending(m, k)) {
+            return Ok(());
+        }
+        let max_seeds = self.cfg.seeds.len();
+        let later_fast = (k + 1..max_seeds).any(|j| fast.iter().any(|m| pending(m, j)));
+        let last = if later_fast { k + 1 } else { max_seeds };
+        let queue: Vec<(&Method, u64)> = (k..last)
+            .flat_map(|j| {
+                slow.iter()
+                    .filter(move |m| pending(m, j))
+                    .map(move |m| (*m, j))
+            })
+            .map(|(m, j)| (m, self.seeds_of(m)[j]))
+            .collect();
+        let jobs = self.cfg.threads.clamp(1, 2).min(queue.len());
+        if jobs < 2 {
+            return Ok(());
+        }
+        log(
+            self.verbose,
+            &format!("training {} off-policy runs, {jobs} at a time", queue.len()),
+        );
+        let next = std::sync::Mutex::new(queue.into_iter());
+        let failed: std::sync::Mutex<Option<anyhow::Error>> = std::sync::Mutex::new(None);
+        std::thread::scope(|sc| {
+            for _ in 0..jobs {
+                sc.spawn(|| {
+                    loop {
+                        if failed.lock().map_or(true, |f| f.is_some()) {
+                            return;
+                        }
+                        let Some((m, seed)) = next.lock().ok().and_then(|mut q| q.next()) else {
+                            return;
+                        };
+                        if let (Err(e), Ok(mut f)) = (self.train(m, seed), failed.lock()) {
+                            f.get_or_insert(e);
+                        }
+                    }
+                });
+            }
+        });
+        match failed.into_inner() {
+            Ok(Some(e)) => Err(e),
+            _ => Ok(()),
+        }
+    }
+
     /// Evaluates `m` (trained with `seed`, artefact `artefact`) on `suite` unless done.
     ///
     /// # Errors
@@ -748,14 +819,16 @@ impl Study {
         let mut evals: Vec<EvalRecord> = Vec::new();
         // Seed-major order, so a study stopped early has every method at its first
         // seeds; within a seed the off-policy baselines (the slowest runs) come last.
-        let slow = |m: &&Method| matches!(&m.kind, Kind::Baseline(b) if !matches!(**b, BaselineConfig::Ppo(_)));
         let order: Vec<&Method> = methods
             .iter()
-            .filter(|m| !slow(m))
-            .chain(methods.iter().filter(|m| slow(m)))
+            .filter(|m| !m.off_policy())
+            .chain(methods.iter().filter(|m| m.off_policy()))
             .collect();
         let max_seeds = self.cfg.seeds.len();
         for k in 0..max_seeds {
+            if !report_only {
+                self.train_off_policy_runs(&order, k)?;
+            }
             for &m in &order {
                 let Some(&seed) = self.seeds_of(m).get(k) else {
                     continue;

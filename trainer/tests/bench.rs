@@ -141,3 +141,72 @@ fn bench_forward_backward_and_step() {
         );
     }
 }
+
+/// A replay buffer of `n` synthetic transitions (deterministic, varied values).
+fn synthetic_replay(n: usize) -> portpilot_trainer::baselines::replay::Replay {
+    let mut r = portpilot_trainer::baselines::replay::Replay::new(n, OBS_DIM, ACTION_DIM);
+    let mut obs = vec![0.0f32; OBS_DIM];
+    let mut next = vec![0.0f32; OBS_DIM];
+    let mut act = vec![0.0f32; ACTION_DIM];
+    for k in 0..n {
+        for (j, o) in obs.iter_mut().enumerate() {
+            *o = ((k * 7919 + j * 104_729) % 2003) as f32 / 1001.5 - 1.0;
+        }
+        for (j, o) in next.iter_mut().enumerate() {
+            *o = ((k * 6151 + j * 3571) % 1999) as f32 / 999.5 - 1.0;
+        }
+        for (j, a) in act.iter_mut().enumerate() {
+            *a = ((k * 31 + j * 17) % 41) as f32 / 20.5 - 1.0;
+        }
+        let rew = ((k * 13) % 7) as f32 * 0.01 - 0.03;
+        r.push(&obs, &act, rew, &next, k % 97 == 0);
+    }
+    r
+}
+
+/// Median wall time of `reps` calls of `step` after `warm` unmeasured ones.
+fn median_time(warm: usize, reps: usize, mut step: impl FnMut()) -> f64 {
+    let mut ts = Vec::with_capacity(reps);
+    for rep in 0..warm + reps {
+        let t0 = Instant::now();
+        step();
+        if rep >= warm {
+            ts.push(t0.elapsed().as_secs_f64());
+        }
+    }
+    median(ts)
+}
+
+#[test]
+#[ignore = "benchmark: run in release with --ignored --nocapture"]
+fn bench_off_policy_gradient_steps() {
+    use portpilot_trainer::baselines::ddpg::{Ddpg, DdpgConfig};
+    use portpilot_trainer::baselines::sac::{Sac, SacConfig};
+    let replay = synthetic_replay(20_000);
+    println!(
+        "off-policy gradient step, batch 256, hidden 3 x 128, O = {OBS_DIM}, A = {ACTION_DIM}"
+    );
+    for threads in [1usize, 2] {
+        let mut sac = Sac::new(&SacConfig {
+            threads,
+            ..SacConfig::default()
+        })
+        .expect("default SAC");
+        let ts = median_time(20, 300, || {
+            std::hint::black_box(sac.gradient_step(&replay));
+        });
+        let mut ddpg = Ddpg::new(&DdpgConfig {
+            threads,
+            ..DdpgConfig::default()
+        })
+        .expect("default DDPG");
+        let td = median_time(20, 300, || {
+            std::hint::black_box(ddpg.gradient_step(&replay));
+        });
+        println!(
+            "  threads = {threads}: SAC {:6.3} ms, DDPG {:6.3} ms per gradient step",
+            ts * 1e3,
+            td * 1e3
+        );
+    }
+}

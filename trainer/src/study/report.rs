@@ -231,7 +231,9 @@ pub fn write(
         md,
         "Command: `portpilot-trainer study --out {}{} --seeds {}`. {} agent steps per run, \
          {} USV-episodes per suite and seed on the held-out evaluation stream (seed {}). \
-         Compute: training {:.1} min, evaluation {:.1} min, total **{:.1} min** on {} threads.\n",
+         Compute, as the sum of run times: training {:.1} min, evaluation {:.1} min, total \
+         **{:.1} min** on {} threads (the SAC and DDPG runs, whose gradient steps use one \
+         core, train that many at a time, so they occupy the machine for less).\n",
         dir.display(),
         if cfg.quick { " --quick" } else { "" },
         cfg.seeds

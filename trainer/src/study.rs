@@ -629,11 +629,10 @@ impl Study {
             .flat_map(|j| {
                 slow.iter()
                     .filter(move |m| pending(m, j))
-                    .map(move |m| (*m, j))
+                    .map(move |m| (*m, self.seeds_of(m)[j]))
             })
-            .map(|(m, j)| (m, self.seeds_of(m)[j]))
             .collect();
-        let jobs = self.cfg.threads.clamp(1, 2).min(queue.len());
+        let jobs = self.cfg.threads.min(queue.len());
         if jobs < 2 {
             return Ok(());
         }

@@ -197,6 +197,10 @@ struct SilArgs {
     /// and CAP_IPC_LOCK).
     #[arg(long, value_name = "PRIORITY")]
     realtime: Option<i32>,
+    /// Every autopilot packs its own copy of the policy's weights, instead of all of
+    /// them mapping one shared copy (`portpilot-onboard run --share-weights`).
+    #[arg(long)]
+    own_weights: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -246,6 +250,10 @@ struct LatencyArgs {
     /// and CAP_IPC_LOCK).
     #[arg(long, value_name = "PRIORITY")]
     realtime: Option<i32>,
+    /// Every autopilot packs its own copy of the policy's weights, instead of all of
+    /// them mapping one shared copy (`portpilot-onboard run --share-weights`).
+    #[arg(long)]
+    own_weights: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -281,6 +289,7 @@ fn latency_cmd(a: &LatencyArgs) -> anyhow::Result<()> {
         status_every: a.status_every,
         low_latency: !a.standard_transport,
         realtime: a.realtime,
+        share_weights: !a.own_weights,
     };
     // The request holds while the file stays open.
     let _qos = if a.idle_poll {
@@ -387,6 +396,7 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
         status_every: 1,
         low_latency: !a.standard_transport,
         realtime: a.realtime,
+        share_weights: !a.own_weights,
     };
     let mut recorder = match &a.record {
         Some(path) => Some(portpilot_hil::recording::SilRecorder::create(path, &cfg)?),

@@ -44,6 +44,51 @@ pub struct Fleet {
     /// Start `portpilot-onboard echo` (answers every frame at once, no autopilot)
     /// instead of `run`: the bare-link baseline of latency measurements.
     pub echo: bool,
+    /// Every autopilot maps one shared copy of the policy's packed weights
+    /// (`portpilot-onboard run --share-weights`) from a directory the run creates and
+    /// removes ([`SharedDir`]), so the ticks that share a core read one cached copy.
+    pub share_weights: bool,
+}
+
+/// A directory for the autopilots' shared weights, removed with everything in it on
+/// drop: in `/dev/shm` (memory) when the host has it, else in the temporary directory.
+pub struct SharedDir(PathBuf);
+
+impl SharedDir {
+    /// Creates a fresh directory, private to this user.
+    ///
+    /// # Errors
+    ///
+    /// If it cannot be created.
+    pub fn create() -> anyhow::Result<Self> {
+        use std::os::unix::fs::DirBuilderExt;
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let shm = PathBuf::from("/dev/shm");
+        let base = if shm.is_dir() {
+            shm
+        } else {
+            std::env::temp_dir()
+        };
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let dir = base.join(format!("portpilot-sil-{}-{n}", std::process::id()));
+        std::fs::DirBuilder::new()
+            .mode(0o700)
+            .create(&dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
+        Ok(Self(dir))
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+}
+
+impl Drop for SharedDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 impl Fleet {
@@ -122,6 +167,11 @@ pub fn run(
         .ok_or_else(|| anyhow::anyhow!("the simulator node must listen on an endpoint"))?;
     let session = net.open()?;
     let node = SimNode::new(session, usvs)?;
+    // Declared before the children, so it is removed after they are stopped.
+    let shared = match fleet.share_weights && !fleet.echo {
+        true => Some(SharedDir::create()?),
+        false => None,
+    };
     let mut children = Children(Vec::with_capacity(usvs));
     for v in 0..usvs as u32 {
         let mut p = Process::new(&fleet.onboard);
@@ -156,6 +206,9 @@ pub fn run(
         }
         if let Some(prio) = fleet.realtime {
             p.args(["--realtime", &prio.to_string()]);
+        }
+        if let Some(dir) = &shared {
+            p.arg("--share-weights").arg(dir.path());
         }
         let child = p
             .spawn()

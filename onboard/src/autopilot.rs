@@ -29,7 +29,9 @@
 use crate::failsafe::{
     Failsafe, FailsafeConfig, FrameEvent, MIN_RISK_SURGE, MIN_RISK_YAW_RATE, Verdict,
 };
-use crate::lstm::Network;
+use std::sync::Arc;
+
+use crate::lstm::{Network, PackedMismatch, PackedWeights};
 use crate::policy::{GoldenReport, LoadError, from_policy, load_with_report};
 use crate::shield::{Shield, ShieldConfig, ShieldDecision};
 use portpilot_protocol::messages::{MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE};
@@ -353,6 +355,19 @@ impl Autopilot {
     /// The network (its state after the latest step).
     pub fn network(&self) -> &Network {
         &self.net
+    }
+
+    /// Reads the network's packed weights from `store` from now on
+    /// ([`Network::share_packed`]: only if they are bit for bit the same).
+    ///
+    /// # Errors
+    ///
+    /// [`PackedMismatch`] if they differ; the autopilot then keeps its own copy.
+    pub fn share_packed_weights(
+        &mut self,
+        store: Arc<dyn PackedWeights>,
+    ) -> Result<(), PackedMismatch> {
+        self.net.share_packed(store)
     }
 
     /// The failsafe state machine.

@@ -17,6 +17,8 @@
 //!   simulator).
 //! * `node` (feature `node`): zenoh session settings shared by every portpilot process.
 //! * `realtime` (feature `node`): `SCHED_FIFO` and locked memory for control processes.
+//! * `shared_weights` (feature `node`): one mapped copy of a policy's packed weights for
+//!   every autopilot process of a host.
 //!   The binary `portpilot-onboard` (`src/bin/portpilot-onboard/`) wraps the core in its
 //!   zenoh I/O thread and fixed-tick loop.
 
@@ -40,6 +42,8 @@ pub mod node;
 pub mod policy;
 #[cfg(feature = "node")]
 pub mod realtime;
+#[cfg(feature = "node")]
+pub mod shared_weights;
 pub mod shield;
 
 pub use autopilot::{Autopilot, AutopilotConfig, FrameInput};

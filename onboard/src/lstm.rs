@@ -35,6 +35,9 @@
 //! a panel and the cell update of its `U` units compile to 8-wide vector code rather
 //! than `5 U` libm calls, and a lane computes bit for bit what scalar code would.
 
+use core::ops::Range;
+use std::sync::Arc;
+
 use crate::policy::LoadError;
 use portpilot_protocol::mathf::{sigmoid, tanh};
 use portpilot_protocol::policy::{Architecture, Policy};
@@ -115,51 +118,62 @@ const fn round_up(n: usize, m: usize) -> usize {
     n.div_ceil(m) * m
 }
 
-/// A dense layer `y = W x + b` in panels (see the module docs).
+/// A dense layer `y = W x + b` in panels (see the module docs): where its lanes sit in
+/// the network's one block of packed weights.
 #[derive(Debug, Clone)]
 struct PanelLinear {
     /// Input width `K` the panels read.
     cols: usize,
-    /// `[rows_p / P][K]` lanes.
-    w: Box<[Lane]>,
-    /// `[rows_p / P]` lanes.
-    b: Box<[Lane]>,
+    /// `[rows_p / P][K]` weight lanes.
+    w: Range<usize>,
+    /// `[rows_p / P]` bias lanes.
+    b: Range<usize>,
 }
 
 impl PanelLinear {
-    /// Packs `rows_p` (a multiple of [`PANEL`]) rows of `cols` inputs; `weight(r, k)` and
-    /// `bias(r)` give the value of packed row `r` (zero for padding).
+    /// Packs `rows_p` (a multiple of [`PANEL`]) rows of `cols` inputs onto the end of
+    /// `block`; `weight(r, k)` and `bias(r)` give the value of packed row `r` (zero for
+    /// padding).
     fn pack(
+        block: &mut Vec<Lane>,
         rows_p: usize,
         cols: usize,
         weight: impl Fn(usize, usize) -> f32,
         bias: impl Fn(usize) -> f32,
     ) -> Self {
         let panels = rows_p / PANEL;
-        let mut w = vec![[0.0f32; PANEL]; panels * cols];
-        let mut b = vec![[0.0f32; PANEL]; panels];
-        for (p, (pw, pb)) in w.chunks_exact_mut(cols).zip(b.iter_mut()).enumerate() {
-            for (lane, v) in pb.iter_mut().enumerate() {
-                *v = bias(p * PANEL + lane);
+        let w0 = block.len();
+        for p in 0..panels {
+            for k in 0..cols {
+                block.push(core::array::from_fn(|lane| weight(p * PANEL + lane, k)));
             }
-            for (k, lanes) in pw.iter_mut().enumerate() {
-                for (lane, v) in lanes.iter_mut().enumerate() {
-                    *v = weight(p * PANEL + lane, k);
-                }
-            }
+        }
+        let b0 = block.len();
+        for p in 0..panels {
+            block.push(core::array::from_fn(|lane| bias(p * PANEL + lane)));
         }
         Self {
             cols,
-            w: w.into_boxed_slice(),
-            b: b.into_boxed_slice(),
+            w: w0..b0,
+            b: b0..block.len(),
         }
+    }
+
+    /// This layer's `(weight, bias)` lanes in the packed block.
+    #[inline]
+    fn lanes<'a>(&self, block: &'a [Lane]) -> (&'a [Lane], &'a [Lane]) {
+        (
+            block.get(self.w.clone()).unwrap_or(&[]),
+            block.get(self.b.clone()).unwrap_or(&[]),
+        )
     }
 
     /// `out = W x + b`, then `tanh` on every element (`out` is `[rows_p]`).
     #[inline]
-    fn forward_tanh(&self, x: &[f32], out: &mut [f32]) {
+    fn forward_tanh(&self, block: &[Lane], x: &[f32], out: &mut [f32]) {
+        let (w, b) = self.lanes(block);
         let (out_lanes, _) = out.as_chunks_mut::<PANEL>();
-        for ((pw, pb), o) in self.w.chunks_exact(self.cols).zip(&*self.b).zip(out_lanes) {
+        for ((pw, pb), o) in w.chunks_exact(self.cols).zip(b).zip(out_lanes) {
             let acc = panel_dot(pw, pb, x);
             for (o, &a) in o.iter_mut().zip(&acc) {
                 *o = tanh(a);
@@ -167,6 +181,35 @@ impl PanelLinear {
         }
     }
 }
+
+/// Read-only storage of a network's packed weights: every panel's weight and bias lanes
+/// in one block of floats, in the layout of the module docs. The network's own
+/// allocation (`Box<[f32]>`), or a mapping shared by every autopilot process of a host
+/// that runs the same policy (`shared_weights`, feature `node`), so that they read one
+/// copy through the caches rather than one each.
+pub trait PackedWeights: Send + Sync + std::fmt::Debug {
+    /// The packed floats.
+    fn floats(&self) -> &[f32];
+}
+
+impl PackedWeights for Box<[f32]> {
+    fn floats(&self) -> &[f32] {
+        self
+    }
+}
+
+/// [`Network::share_packed`] refused a store: its floats are not, bit for bit, the
+/// network's packed weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PackedMismatch;
+
+impl std::fmt::Display for PackedMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("the shared weights differ from the policy's packed weights")
+    }
+}
+
+impl std::error::Error for PackedMismatch {}
 
 /// A `[rows, cols]` row-major matrix view with zero outside: `at(r, k)`.
 struct RowMajor<'a> {
@@ -214,6 +257,8 @@ pub struct Network {
     action: ActionSpec,
     tick_period_ns: u64,
     log_std: [f32; ACTION_DIM],
+    /// The packed weight and bias lanes of the four panel layers.
+    packed: Arc<dyn PackedWeights>,
     /// Encoder `[Ep / P][I0]` lanes (`None` without an encoder).
     encoder: Option<PanelLinear>,
     /// Stacked, gate-interleaved LSTM `[4 Hp / P][Ip + Hp]` lanes.
@@ -282,6 +327,7 @@ impl Network {
             f2p,
         };
 
+        let mut block: Vec<Lane> = Vec::new();
         let encoder = if e > 0 {
             let w = RowMajor {
                 data: tensor(policy, "encoder.weight")?,
@@ -290,6 +336,7 @@ impl Network {
             };
             let b = tensor(policy, "encoder.bias")?;
             Some(PanelLinear::pack(
+                &mut block,
                 xi,
                 OBS_DIM,
                 |r, k| w.at(r, k),
@@ -318,6 +365,7 @@ impl Network {
             (unit < h).then_some(gate * h + unit)
         };
         let lstm = PanelLinear::pack(
+            &mut block,
             4 * hp,
             xi + hp,
             |r, k| match file_row(r) {
@@ -332,12 +380,12 @@ impl Network {
             },
         );
 
-        let dense = |wn: &'static str,
-                     bn: &'static str,
-                     rows: usize,
-                     cols: usize,
-                     rows_p: usize,
-                     cols_p: usize| {
+        let mut dense = |wn: &'static str,
+                         bn: &'static str,
+                         rows: usize,
+                         cols: usize,
+                         rows_p: usize,
+                         cols_p: usize| {
             let w = RowMajor {
                 data: tensor(policy, wn)?,
                 rows,
@@ -345,6 +393,7 @@ impl Network {
             };
             let b = tensor(policy, bn)?;
             Ok::<_, LoadError>(PanelLinear::pack(
+                &mut block,
                 rows_p,
                 cols_p,
                 |r, k| w.at(r, k),
@@ -388,6 +437,7 @@ impl Network {
             action: policy.action,
             tick_period_ns: policy.tick_period_ns,
             log_std,
+            packed: Arc::new(block.into_flattened().into_boxed_slice()),
             encoder,
             lstm,
             fc1,
@@ -422,10 +472,11 @@ impl Network {
     /// Non-finite results are returned as they are, for the caller to judge.
     pub fn step(&mut self, obs: &[f32; OBS_DIM]) -> ([f32; ACTION_DIM], f32) {
         let xi = self.dims.xi;
+        let (block, _) = self.packed.floats().as_chunks::<PANEL>();
         {
             let (x_in, _) = self.xh.split_at_mut(xi.min(self.xh.len()));
             match &self.encoder {
-                Some(enc) => enc.forward_tanh(obs, x_in),
+                Some(enc) => enc.forward_tanh(block, obs, x_in),
                 None => x_in.iter_mut().zip(obs).for_each(|(d, &s)| *d = s),
             }
         }
@@ -434,11 +485,10 @@ impl Network {
         let xh: &[f32] = &self.xh;
         let (c_units, _) = self.c.as_chunks_mut::<UNITS_PER_PANEL>();
         let (h_units, _) = self.h_next.as_chunks_mut::<UNITS_PER_PANEL>();
-        let panels = self
-            .lstm
-            .w
+        let (lstm_w, lstm_b) = self.lstm.lanes(block);
+        let panels = lstm_w
             .chunks_exact(self.lstm.cols)
-            .zip(&*self.lstm.b)
+            .zip(lstm_b)
             .zip(c_units)
             .zip(h_units);
         for (((pw, pb), c), h_next) in panels {
@@ -450,8 +500,8 @@ impl Network {
         }
 
         let h = self.xh.get(xi..).unwrap_or(&[]);
-        self.fc1.forward_tanh(h, &mut self.y1);
-        self.fc2.forward_tanh(&self.y1, &mut self.y2);
+        self.fc1.forward_tanh(block, h, &mut self.y1);
+        self.fc2.forward_tanh(block, &self.y1, &mut self.y2);
         let mut mean = self.mean_b;
         for (m, row) in mean.iter_mut().zip(self.mean_w.chunks_exact(self.dims.f2p)) {
             *m += dot(row, &self.y2);
@@ -484,6 +534,34 @@ impl Network {
     /// The decision period recorded in the policy file, ns.
     pub fn tick_period_ns(&self) -> u64 {
         self.tick_period_ns
+    }
+
+    /// The packed weights [`Network::step`] reads (see [`PackedWeights`]).
+    pub fn packed(&self) -> &[f32] {
+        self.packed.floats()
+    }
+
+    /// Reads the packed weights from `store` from now on, provided its floats are the
+    /// current ones bit for bit (so every output stays the same); otherwise refuses and
+    /// keeps the current store.
+    ///
+    /// # Errors
+    ///
+    /// [`PackedMismatch`] if the floats differ in length or in any bit.
+    pub fn share_packed(&mut self, store: Arc<dyn PackedWeights>) -> Result<(), PackedMismatch> {
+        let (a, b) = (self.packed.floats(), store.floats());
+        if a.len() != b.len() || a.iter().zip(b).any(|(x, y)| x.to_bits() != y.to_bits()) {
+            return Err(PackedMismatch);
+        }
+        // The comparison has read every page of the new store.
+        self.packed = store;
+        Ok(())
+    }
+
+    /// The store of the packed weights, to share with another network of the same
+    /// policy.
+    pub fn packed_store(&self) -> Arc<dyn PackedWeights> {
+        Arc::clone(&self.packed)
     }
 
     /// The policy's learned `log_std` (not used by the deterministic action).

@@ -276,6 +276,7 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
         status_every: 1,
         low_latency: true,
         realtime: None,
+        share_weights: true,
     };
 
     // The impostor: vessel 1's valid credentials, forging vessel 0's commands at up to 2 kHz

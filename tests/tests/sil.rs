@@ -61,6 +61,7 @@ fn fleet(policy: &Path) -> Fleet {
         status_every: 1,
         low_latency: true,
         realtime: None,
+        share_weights: true,
     }
 }
 

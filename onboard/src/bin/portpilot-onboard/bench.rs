@@ -14,7 +14,7 @@ use portpilot_protocol::{Command, Mode, SensorFrame, WireMessage};
 
 use crate::alloc::{allocations, count_on_this_thread};
 use crate::scene::Scene;
-use crate::{BenchArgs, autopilot_config, load};
+use crate::{BenchArgs, autopilot_config, load, share_weights};
 
 enum Source {
     Scene(Scene),
@@ -59,11 +59,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                 next: 0,
             },
         };
-        fleet.push((
-            load(&args.policy, autopilot_config(0, 500, true))?,
-            src,
-            Command::default(),
-        ));
+        let mut ap = load(&args.policy, autopilot_config(0, 500, true))?;
+        share_weights(&mut ap, args.share_weights.as_deref());
+        fleet.push((ap, src, Command::default()));
     }
     let warmup = (args.ticks / 10).max(100);
     let mut times = Vec::with_capacity(args.ticks);
@@ -138,6 +136,7 @@ fn report(
         "ticks": args.ticks,
         "cold_mib": args.cold_mib,
         "autopilots": args.autopilots,
+        "shared_weights": args.share_weights.is_some(),
         "source": match &args.frames {
             None => format!("scene seed {}", args.seed),
             Some(p) => p.display().to_string(),

@@ -119,10 +119,17 @@ pub struct RunArgs {
     /// CAP_IPC_LOCK).
     #[arg(long, value_name = "PRIORITY")]
     pub realtime: Option<i32>,
+    /// Map the policy's packed weights from a file in this directory (a memory file
+    /// system such as /dev/shm) shared with every other autopilot of the host that runs
+    /// the same policy, so that their ticks read one cached copy; outputs are unchanged
+    /// (the mapping must equal the own copy bit for bit, or it is refused with a warning).
+    #[arg(long, value_name = "DIR")]
+    pub share_weights: Option<PathBuf>,
     /// Let the policy command the vessel without the safety shield (comparisons only).
     #[arg(long)]
     pub no_shield: bool,
-    /// Publish a Status every this many ticks.
+    /// Publish a Status every this many ticks (vessel i at the ticks k with k + i a
+    /// multiple of it, so a fleet's statuses are spread over the ticks).
     #[arg(long, default_value_t = 1)]
     pub status_every: u64,
     /// Stop after this many ticks (default: run until SIGINT/SIGTERM).
@@ -172,6 +179,12 @@ pub struct BenchArgs {
     /// counts the ticks of all of them.
     #[arg(long, default_value_t = 1)]
     pub autopilots: usize,
+    /// Map the policy's packed weights from a file in this directory (a memory file
+    /// system such as /dev/shm) shared with every other autopilot of the host (and of this bench) that runs
+    /// the same policy, so that their ticks read one cached copy; outputs are unchanged
+    /// (the mapping must equal the own copy bit for bit, or it is refused with a warning).
+    #[arg(long, value_name = "DIR")]
+    pub share_weights: Option<PathBuf>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -186,6 +199,16 @@ pub fn autopilot_config(vessel: u32, tick_ms: u64, shield: bool) -> AutopilotCon
         failsafe: FailsafeConfig::for_tick(tick_period_ns),
         shield_enabled: shield,
         ..AutopilotConfig::default()
+    }
+}
+
+/// Shares `ap`'s packed weights through `dir` when one is given; a failure is reported
+/// and leaves the autopilot on its own copy (the outputs are the same either way).
+pub fn share_weights(ap: &mut Autopilot, dir: Option<&std::path::Path>) {
+    if let Some(dir) = dir
+        && let Err(e) = portpilot_onboard::shared_weights::share(ap, dir)
+    {
+        eprintln!("portpilot-onboard: {e}");
     }
 }
 

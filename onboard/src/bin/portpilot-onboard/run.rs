@@ -42,7 +42,7 @@ use portpilot_protocol::{Command, SensorFrame, Status, WireMessage};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
-use crate::{RunArgs, Schedule, autopilot_config, load};
+use crate::{RunArgs, Schedule, autopilot_config, load, share_weights};
 
 /// Inbox capacity: one byte more than a frame, so an oversized message still fails to
 /// decode (as trailing bytes) instead of being cut to a valid-looking frame.
@@ -221,7 +221,9 @@ impl TickLoop {
         self.ap.record_timing(compute.as_nanos() as u64, overrun);
         self.compute.record(compute);
         self.out.send(OutTopic::Cmd, cmd);
-        let ticks = self.ap.status().ticks;
+        // Vessel i reports at the ticks k with k + i a multiple of the interval, so a
+        // fleet's statuses are spread over the ticks rather than sent all at once.
+        let ticks = self.ap.status().ticks + u64::from(self.ap.config().vessel_id);
         if self.status_every > 0 && ticks.is_multiple_of(self.status_every) {
             let st = self.ap.status();
             self.out.send(OutTopic::Status, &st);
@@ -360,7 +362,8 @@ fn io_loop(
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.tick_ms > 0, "--tick-ms must be positive");
     let config = autopilot_config(args.vessel, args.tick_ms, !args.no_shield);
-    let ap = load(&args.policy, config)?;
+    let mut ap = load(&args.policy, config)?;
+    share_weights(&mut ap, args.share_weights.as_deref());
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop))

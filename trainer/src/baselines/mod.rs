@@ -222,6 +222,34 @@ impl Pilot for RandomPilot {
     }
 }
 
+/// The [`RunSettings`] of an off-policy configuration (SAC's and DDPG's share these
+/// field names and meanings; each keeps its own struct so its TOML refuses the other's
+/// keys).
+macro_rules! run_settings_of {
+    ($cfg:expr) => {{
+        let c = $cfg;
+        $crate::baselines::RunSettings {
+            seed: c.seed,
+            total_steps: c.total_steps,
+            stages: c.stages.clone(),
+            advance_success: c.advance_success,
+            advance_window: c.advance_window,
+            n_envs: c.n_envs,
+            threads: c.threads,
+            buffer_size: c.buffer_size,
+            batch_size: c.batch_size,
+            learning_starts: c.learning_starts,
+            gradient_steps: c.gradient_steps,
+            log_every: c.log_every,
+            world: portpilot_sim::world::WorldConfig {
+                reward: c.reward,
+                ..portpilot_sim::world::WorldConfig::default()
+            },
+        }
+    }};
+}
+pub(crate) use run_settings_of;
+
 /// What the run loop needs from the shared part of an algorithm's configuration.
 #[derive(Debug, Clone)]
 pub(crate) struct RunSettings {

@@ -27,7 +27,6 @@ use crate::adam::{Adam, AdamConfig};
 use crate::net::gaussian::LN_SQRT_2PI;
 use portpilot_protocol::{ACTION_DIM, OBS_DIM};
 use portpilot_sim::reward::RewardConfig;
-use portpilot_sim::world::WorldConfig;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
@@ -198,24 +197,7 @@ impl SacConfig {
     }
 
     fn settings(&self) -> RunSettings {
-        RunSettings {
-            seed: self.seed,
-            total_steps: self.total_steps,
-            stages: self.stages.clone(),
-            advance_success: self.advance_success,
-            advance_window: self.advance_window,
-            n_envs: self.n_envs,
-            threads: self.threads,
-            buffer_size: self.buffer_size,
-            batch_size: self.batch_size,
-            learning_starts: self.learning_starts,
-            gradient_steps: self.gradient_steps,
-            log_every: self.log_every,
-            world: WorldConfig {
-                reward: self.reward,
-                ..WorldConfig::default()
-            },
-        }
+        super::run_settings_of!(self)
     }
 
     fn check(&self) -> Result<(), BaselineError> {

@@ -558,12 +558,6 @@ impl Network {
         Ok(())
     }
 
-    /// The store of the packed weights, to share with another network of the same
-    /// policy.
-    pub fn packed_store(&self) -> Arc<dyn PackedWeights> {
-        Arc::clone(&self.packed)
-    }
-
     /// The policy's learned `log_std` (not used by the deterministic action).
     pub fn log_std(&self) -> [f32; ACTION_DIM] {
         self.log_std

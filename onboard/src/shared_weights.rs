@@ -106,10 +106,13 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
 
 /// The file name for these floats in `dir`.
 pub fn path_for(dir: &Path, floats: &[f32]) -> PathBuf {
-    let bytes = to_bytes(floats);
+    path_for_bytes(dir, &to_bytes(floats))
+}
+
+fn path_for_bytes(dir: &Path, bytes: &[u8]) -> PathBuf {
     dir.join(format!(
         "portpilot-weights-{:016x}-{}.f32",
-        fnv1a64(&bytes),
+        fnv1a64(bytes),
         bytes.len()
     ))
 }
@@ -197,7 +200,7 @@ fn map(path: &Path, len: usize) -> Result<MappedWeights, ShareError> {
 pub fn share(autopilot: &mut Autopilot, dir: &Path) -> Result<PathBuf, ShareError> {
     let floats = autopilot.network().packed();
     let bytes = to_bytes(floats);
-    let path = path_for(dir, floats);
+    let path = path_for_bytes(dir, &bytes);
     publish(&path, &bytes)?;
     let mapped = map(&path, bytes.len())?;
     autopilot

@@ -180,9 +180,10 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1)]
     pub autopilots: usize,
     /// Map the policy's packed weights from a file in this directory (a memory file
-    /// system such as /dev/shm) shared with every other autopilot of the host (and of this bench) that runs
-    /// the same policy, so that their ticks read one cached copy; outputs are unchanged
-    /// (the mapping must equal the own copy bit for bit, or it is refused with a warning).
+    /// system such as /dev/shm) shared with every other autopilot of the host (and of
+    /// this bench) that runs the same policy, so that their ticks read one cached copy;
+    /// outputs are unchanged (the mapping must equal the own copy bit for bit, or it is
+    /// refused with a warning).
     #[arg(long, value_name = "DIR")]
     pub share_weights: Option<PathBuf>,
     /// Print one JSON object.

@@ -10,7 +10,7 @@ use std::process::{Child, Command as Process, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use portpilot_onboard::node::{NetConfig, free_loopback_port};
+use portpilot_onboard::node::NetConfig;
 
 use crate::security::Security;
 use crate::simnode::{Clock, NodeConfig, Observer, RunReport, SimNode};
@@ -144,28 +144,33 @@ pub fn run(
     observer: Option<&mut dyn Observer>,
 ) -> anyhow::Result<SilReport> {
     let usvs = cfg.source.usvs();
-    let mut net = match net {
-        Some(n) => n,
-        None => {
-            let port = free_loopback_port().context("no free loopback port")?;
-            NetConfig::loopback_peer(Some(format!("tcp/127.0.0.1:{port}")), vec![])
-        }
-    };
-    net.low_latency |= fleet.low_latency;
     if let Some(sec) = &fleet.security {
         anyhow::ensure!(
             sec.vessels as usize >= usvs,
             "the SIL credentials cover {} vessels, the worlds have {usvs}",
             sec.vessels
         );
-        net.config_file = Some(sec.simulator_config());
     }
-    let endpoint = net
-        .listen
-        .first()
-        .cloned()
-        .ok_or_else(|| anyhow::anyhow!("the simulator node must listen on an endpoint"))?;
-    let session = net.open()?;
+    let prepare = |mut n: NetConfig| {
+        n.low_latency |= fleet.low_latency;
+        if let Some(sec) = &fleet.security {
+            n.config_file = Some(sec.simulator_config());
+        }
+        n
+    };
+    let (session, endpoint) = match net {
+        Some(n) => {
+            let n = prepare(n);
+            let endpoint =
+                n.listen.first().cloned().ok_or_else(|| {
+                    anyhow::anyhow!("the simulator node must listen on an endpoint")
+                })?;
+            (n.open()?, endpoint)
+        }
+        None => NetConfig::open_on_free_loopback_port(|ep| {
+            prepare(NetConfig::loopback_peer(Some(ep), vec![]))
+        })?,
+    };
     let node = SimNode::new(session, usvs)?;
     // Declared before the children, so it is removed after they are stopped.
     let shared = match fleet.share_weights && !fleet.echo {

@@ -9,7 +9,7 @@ use std::process::{Command as Process, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use portpilot_onboard::node::{NetConfig, free_loopback_port};
+use portpilot_onboard::node::NetConfig;
 use portpilot_protocol::keys::{self, Topic};
 use portpilot_protocol::{Command, Mode, SensorFrame, WireMessage};
 use zenoh::Wait;
@@ -49,11 +49,9 @@ fn a_recorded_stream_becomes_frames_and_commands_become_htc_sentences() {
         }
     });
 
-    let zport = free_loopback_port().unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{zport}");
-    let session = NetConfig::loopback_peer(Some(endpoint.clone()), vec![])
-        .open()
-        .unwrap();
+    let (session, endpoint) =
+        NetConfig::open_on_free_loopback_port(|ep| NetConfig::loopback_peer(Some(ep), vec![]))
+            .unwrap();
     let frames = Arc::new(Mutex::new(Vec::<SensorFrame>::new()));
     let f2 = Arc::clone(&frames);
     let _sub = session

@@ -132,9 +132,79 @@ impl NetConfig {
 
 /// A TCP port on 127.0.0.1 that was free a moment ago (bound, then released), for tests
 /// and SIL runs that must not collide with anything else on the host.
+///
+/// The port is drawn below the kernel's ephemeral range: the kernel never hands those
+/// ports to outgoing connections, so between this call and the caller's own bind only
+/// another listener choosing the same port could take it. Asking the kernel for port 0
+/// instead would return an ephemeral port, which any process's next `connect` may grab.
+/// Callers that bind the port themselves should still retry on `AddrInUse`
+/// (see [`NetConfig::open_on_free_loopback_port`]).
 pub fn free_loopback_port() -> std::io::Result<u16> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static CALLS: AtomicU64 = AtomicU64::new(0);
+    let low = ephemeral_low().unwrap_or(32768);
+    const FLOOR: u16 = 10_000;
+    if low > FLOOR + 256 {
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let mut x = nanos
+            ^ (u64::from(std::process::id()) << 32)
+            ^ CALLS
+                .fetch_add(1, Ordering::Relaxed)
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        for _ in 0..64 {
+            // splitmix64: any well-spread sequence will do, and it costs no dependency.
+            x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = x;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            let port = FLOOR + (z % u64::from(low - FLOOR)) as u16;
+            if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+                return Ok(port);
+            }
+        }
+    }
     let l = std::net::TcpListener::bind(("127.0.0.1", 0))?;
     Ok(l.local_addr()?.port())
+}
+
+/// The first port of the kernel's ephemeral range, if the host says.
+fn ephemeral_low() -> Option<u16> {
+    let range = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range").ok()?;
+    range.split_whitespace().next()?.parse().ok()
+}
+
+impl NetConfig {
+    /// Opens a session listening on a fresh loopback port, with `make(endpoint)` giving
+    /// the settings for a candidate endpoint; retries with another port when the open
+    /// fails (a port found free can still be taken before zenoh binds it). Returns the
+    /// session and the endpoint it listens on.
+    pub fn open_on_free_loopback_port(
+        make: impl Fn(String) -> NetConfig,
+    ) -> Result<(zenoh::Session, String), NetConfigError> {
+        const ATTEMPTS: usize = 5;
+        let mut last = NetConfigError {
+            key: "listen/endpoints".to_owned(),
+            reason: "no attempt".to_owned(),
+        };
+        for _ in 0..ATTEMPTS {
+            let port = free_loopback_port().map_err(|e| NetConfigError {
+                key: "listen/endpoints".to_owned(),
+                reason: format!("no free loopback port: {e}"),
+            })?;
+            let endpoint = format!("tcp/127.0.0.1:{port}");
+            match make(endpoint.clone()).open() {
+                Ok(s) => return Ok((s, endpoint)),
+                Err(e) => last = e,
+            }
+        }
+        Err(NetConfigError {
+            key: last.key,
+            reason: format!("{} (after {ATTEMPTS} ports)", last.reason),
+        })
+    }
 }
 
 #[cfg(test)]
@@ -180,5 +250,35 @@ mod tests {
         let n = NetConfig::loopback_peer(Some("nonsense".into()), vec![]);
         let e = n.zenoh_config().unwrap_err();
         assert_eq!(e.key, "listen/endpoints");
+    }
+
+    #[test]
+    fn free_ports_avoid_the_ephemeral_range_and_a_taken_port_is_retried() {
+        let low = ephemeral_low().unwrap_or(32768);
+        for _ in 0..50 {
+            let p = free_loopback_port().unwrap();
+            assert!(p < low, "port {p} is in the ephemeral range from {low}");
+            assert!(std::net::TcpListener::bind(("127.0.0.1", p)).is_ok());
+        }
+        // Zenoh fails to open when its listen port is taken: the retry depends on it.
+        let held = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap();
+        let taken = format!("tcp/127.0.0.1:{}", held.local_addr().unwrap().port());
+        let err = NetConfig::loopback_peer(Some(taken.clone()), vec![])
+            .open()
+            .expect_err("a session cannot listen on a port already bound");
+        assert_eq!(err.key, "session");
+        // The first candidate is the taken port, the next a free one.
+        let tried = std::sync::Mutex::new(Vec::new());
+        let (_s, ep) = NetConfig::open_on_free_loopback_port(|ep| {
+            let mut t = tried.lock().unwrap();
+            let ep = if t.is_empty() { taken.clone() } else { ep };
+            t.push(ep.clone());
+            NetConfig::loopback_peer(Some(ep), vec![])
+        })
+        .unwrap();
+        let tried = tried.into_inner().unwrap();
+        assert_eq!(tried.len(), 2, "{tried:?}");
+        assert_eq!(tried[0], taken);
+        assert_eq!(ep, tried[1]);
     }
 }

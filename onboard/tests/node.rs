@@ -52,11 +52,9 @@ struct Peer {
 }
 
 fn peer(vessel: u32) -> Peer {
-    let port = free_loopback_port().unwrap();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let session = NetConfig::loopback_peer(Some(endpoint.clone()), vec![])
-        .open()
-        .unwrap();
+    let (session, endpoint) =
+        NetConfig::open_on_free_loopback_port(|ep| NetConfig::loopback_peer(Some(ep), vec![]))
+            .unwrap();
     let cmds = Arc::new(Mutex::new(Vec::new()));
     let statuses = Arc::new(Mutex::new(Vec::new()));
     let alive = Arc::new(Mutex::new(Vec::new()));

@@ -70,13 +70,11 @@ struct Seen {
 fn exchange(secure: bool) -> (Arc<Seen>, bool) {
     let dir = tmp(if secure { "acl" } else { "open" });
     let sec = Security::generate(&dir, 2).unwrap();
-    let port = free_loopback_port().unwrap();
-    let ep = format!("tcp/127.0.0.1:{port}");
-    let mut sim = NetConfig::loopback_peer(Some(ep.clone()), vec![]);
-    if secure {
-        sim.config_file = Some(sec.simulator_config());
-    }
-    let sim = sim.open().unwrap();
+    let (sim, ep) = NetConfig::open_on_free_loopback_port(|ep| NetConfig {
+        config_file: secure.then(|| sec.simulator_config()),
+        ..NetConfig::loopback_peer(Some(ep), vec![])
+    })
+    .unwrap();
     let seen = Arc::new(Seen::default());
     let s2 = Arc::clone(&seen);
     let _sub = sim

@@ -443,6 +443,7 @@ fn sil_cmd(a: &SilArgs) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    portpilot_onboard::node::default_zenoh_runtime();
     let cli = Cli::parse();
     let r = match &cli.cmd {
         Cmd::Sil(a) => sil_cmd(a),

@@ -45,6 +45,8 @@ pub mod realtime;
 #[cfg(feature = "node")]
 pub mod shared_weights;
 pub mod shield;
+#[cfg(feature = "node")]
+pub mod stop;
 
 pub use autopilot::{Autopilot, AutopilotConfig, FrameInput};
 pub use policy::LoadError;

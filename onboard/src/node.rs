@@ -130,6 +130,29 @@ impl NetConfig {
     }
 }
 
+/// The layout of zenoh's runtimes that portpilot processes use unless the environment's
+/// `ZENOH_RUNTIME` says otherwise: the receive tasks run on the `net` runtime, whose
+/// reactor owns the links' sockets.
+///
+/// By default zenoh reads a socket's readiness on `net` and wakes a separate `rx`
+/// runtime to read and dispatch the message, so every received message costs one thread
+/// wake-up more, and `rx`'s second worker is often woken as well to look for work. On a
+/// host running a simulator and a dozen autopilots those wake-ups are most of a round
+/// trip's CPU time. With the handover, the thread that sees the socket ready reads the
+/// message and runs the subscriber's callback itself.
+pub const ZENOH_RUNTIME: &str = "(rx: (handover: net))";
+
+/// Applies [`ZENOH_RUNTIME`] unless `ZENOH_RUNTIME` is already set. Call it first thing
+/// in `main`: zenoh reads the variable once, when it starts its first runtime.
+#[allow(unsafe_code)] // std::env::set_var is unsafe: it races with other threads' reads
+pub fn default_zenoh_runtime() {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        // SAFETY: called at the start of `main`, before the process has spawned any
+        // thread, so no other thread can read or write the environment meanwhile.
+        unsafe { std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME) };
+    }
+}
+
 /// A TCP port on 127.0.0.1 that was free a moment ago (bound, then released), for tests
 /// and SIL runs that must not collide with anything else on the host.
 ///

@@ -5,10 +5,10 @@
 //! SIL latency figure can be read against it.
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::time::Duration;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::Context;
+use portpilot_onboard::stop::Stop;
 use portpilot_protocol::keys::{self, Topic};
 use portpilot_protocol::wire::peek_header;
 use portpilot_protocol::{Command, Mode, Reasons, WireMessage};
@@ -19,11 +19,7 @@ use crate::RunArgs;
 
 /// Answers frames until SIGINT/SIGTERM; prints `{"vessel", "echoed", "errors"}`.
 pub fn echo(args: &RunArgs) -> anyhow::Result<()> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))
-            .context("cannot install the signal handlers")?;
-    }
+    let stop = Stop::on_signals().context("cannot install the signal handlers")?;
     let session = args.net().open()?;
     let v = args.vessel;
     let publisher = session
@@ -68,9 +64,7 @@ pub fn echo(args: &RunArgs) -> anyhow::Result<()> {
         .declare_token(keys::key(v, Topic::Alive))
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot declare the liveliness token: {e}"))?;
-    while !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    stop.wait();
     drop(token);
     drop(sub);
     session

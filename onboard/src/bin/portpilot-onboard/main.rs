@@ -270,6 +270,7 @@ fn realtime(args: &RunArgs) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    portpilot_onboard::node::default_zenoh_runtime();
     let cli = Cli::parse();
     let result = match cli.cmd {
         Cmd::Run(args) => realtime(&args).and_then(|()| run::run(&args)),

@@ -27,7 +27,7 @@
 //! must not advance its own clock while the simulator waits). The autopilot's tick
 //! allocates nothing on either schedule; only zenoh's own receive and publish code does.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
@@ -37,6 +37,7 @@ use crate::timing::Histogram;
 
 use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, FrameInput};
+use portpilot_onboard::stop::Stop;
 use portpilot_protocol::keys::{self, Topic};
 use portpilot_protocol::{Command, SensorFrame, Status, WireMessage};
 use zenoh::Wait;
@@ -202,7 +203,7 @@ struct TickLoop {
     ap: Autopilot,
     inbox: Arc<Inbox>,
     out: Outbox,
-    stop: Arc<AtomicBool>,
+    stop: Stop,
     period: Duration,
     status_every: u64,
     max_ticks: Option<u64>,
@@ -243,9 +244,17 @@ impl TickLoop {
         }
     }
 
+    /// Whether the loop is over: a stop was requested or the tick limit reached (which
+    /// requests the stop, so that every sleeper of the process wakes).
     fn done(&self) -> bool {
-        self.stop.load(Ordering::Relaxed)
-            || self.max_ticks.is_some_and(|m| self.ap.status().ticks >= m)
+        if self.stop.requested() {
+            return true;
+        }
+        let limit = self.max_ticks.is_some_and(|m| self.ap.status().ticks >= m);
+        if limit {
+            self.stop.request();
+        }
+        limit
     }
 
     fn deadline(&mut self) {
@@ -255,9 +264,8 @@ impl TickLoop {
             let deadline = t0 + self.period * k;
             let now = Instant::now();
             if deadline > now {
-                // Sleep in short slices so a stop request is seen promptly.
-                let wait = (deadline - now).min(Duration::from_millis(50));
-                thread::sleep(wait);
+                // Until the deadline, or sooner if a stop is requested.
+                self.stop.sleep(deadline - now);
                 continue;
             }
             let start = Instant::now();
@@ -302,6 +310,8 @@ impl FrameDriver {
         let cmd = self.tl.ap.tick_on_arrival(bytes);
         self.last_tick = start;
         self.tl.emit(&cmd, start, false);
+        // Reaching the tick limit wakes the watchdog thread, which ends the run.
+        let _ = self.tl.done();
     }
 
     /// Ticks with nothing if the watchdog has expired; how long until it next may.
@@ -364,11 +374,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let config = autopilot_config(args.vessel, args.tick_ms, !args.no_shield);
     let mut ap = load(&args.policy, config)?;
     share_weights(&mut ap, args.share_weights.as_deref());
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))
-            .context("cannot install the signal handlers")?;
-    }
+    let stop = Stop::on_signals().context("cannot install the signal handlers")?;
 
     let session = args.net().open()?;
     let v = args.vessel;
@@ -401,7 +407,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             dropped: 0,
             encode_errors: 0,
         },
-        stop: Arc::clone(&stop),
+        stop: stop.clone(),
         period,
         status_every: args.status_every,
         max_ticks: args.max_ticks,
@@ -469,7 +475,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("cannot subscribe to the sensors: {e}"))?;
             let token = alive(&session, v)?;
-            // This thread is the watchdog; it wakes at least every 50 ms to see a stop.
+            // This thread is the watchdog: it sleeps until the watchdog could next
+            // expire, or until a stop (a signal, or the tick limit reached in the
+            // callback), and wakes for nothing else.
             loop {
                 let next = {
                     let mut g = lock(&driver);
@@ -478,7 +486,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                     }
                     g.on_watchdog(watchdog)
                 };
-                thread::sleep(next.min(Duration::from_millis(50)));
+                stop.sleep(next);
             }
             let g = lock(&driver);
             (sub, token, g.tl.report(), g.received)

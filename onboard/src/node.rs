@@ -128,6 +128,35 @@ impl NetConfig {
             reason: e.to_string(),
         })
     }
+
+    /// Opens a session listening on a fresh loopback port, with `make(endpoint)` giving
+    /// the settings for a candidate endpoint; retries with another port when the open
+    /// fails (a port found free can still be taken before zenoh binds it). Returns the
+    /// session and the endpoint it listens on.
+    pub fn open_on_free_loopback_port(
+        make: impl Fn(String) -> NetConfig,
+    ) -> Result<(zenoh::Session, String), NetConfigError> {
+        const ATTEMPTS: usize = 5;
+        let mut last = NetConfigError {
+            key: "listen/endpoints".to_owned(),
+            reason: "no attempt".to_owned(),
+        };
+        for _ in 0..ATTEMPTS {
+            let port = free_loopback_port().map_err(|e| NetConfigError {
+                key: "listen/endpoints".to_owned(),
+                reason: format!("no free loopback port: {e}"),
+            })?;
+            let endpoint = format!("tcp/127.0.0.1:{port}");
+            match make(endpoint.clone()).open() {
+                Ok(s) => return Ok((s, endpoint)),
+                Err(e) => last = e,
+            }
+        }
+        Err(NetConfigError {
+            key: last.key,
+            reason: format!("{} (after {ATTEMPTS} ports)", last.reason),
+        })
+    }
 }
 
 /// The layout of zenoh's runtimes that portpilot processes use unless the environment's
@@ -163,27 +192,15 @@ pub fn default_zenoh_runtime() {
 /// Callers that bind the port themselves should still retry on `AddrInUse`
 /// (see [`NetConfig::open_on_free_loopback_port`]).
 pub fn free_loopback_port() -> std::io::Result<u16> {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static CALLS: AtomicU64 = AtomicU64::new(0);
-    let low = ephemeral_low().unwrap_or(32768);
+    use std::hash::{BuildHasher, RandomState};
     const FLOOR: u16 = 10_000;
+    let low = ephemeral_low().unwrap_or(32768);
     if low > FLOOR + 256 {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
-        let mut x = nanos
-            ^ (u64::from(std::process::id()) << 32)
-            ^ CALLS
-                .fetch_add(1, Ordering::Relaxed)
-                .wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        for _ in 0..64 {
-            // splitmix64: any well-spread sequence will do, and it costs no dependency.
-            x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = x;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^= z >> 31;
-            let port = FLOOR + (z % u64::from(low - FLOOR)) as u16;
+        // A randomly keyed hasher (fresh keys per process and per call) spreads the
+        // candidates, so parallel callers rarely try the same port.
+        let keys = RandomState::new();
+        for i in 0..64u64 {
+            let port = FLOOR + (keys.hash_one(i) % u64::from(low - FLOOR)) as u16;
             if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
                 return Ok(port);
             }
@@ -197,37 +214,6 @@ pub fn free_loopback_port() -> std::io::Result<u16> {
 fn ephemeral_low() -> Option<u16> {
     let range = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range").ok()?;
     range.split_whitespace().next()?.parse().ok()
-}
-
-impl NetConfig {
-    /// Opens a session listening on a fresh loopback port, with `make(endpoint)` giving
-    /// the settings for a candidate endpoint; retries with another port when the open
-    /// fails (a port found free can still be taken before zenoh binds it). Returns the
-    /// session and the endpoint it listens on.
-    pub fn open_on_free_loopback_port(
-        make: impl Fn(String) -> NetConfig,
-    ) -> Result<(zenoh::Session, String), NetConfigError> {
-        const ATTEMPTS: usize = 5;
-        let mut last = NetConfigError {
-            key: "listen/endpoints".to_owned(),
-            reason: "no attempt".to_owned(),
-        };
-        for _ in 0..ATTEMPTS {
-            let port = free_loopback_port().map_err(|e| NetConfigError {
-                key: "listen/endpoints".to_owned(),
-                reason: format!("no free loopback port: {e}"),
-            })?;
-            let endpoint = format!("tcp/127.0.0.1:{port}");
-            match make(endpoint.clone()).open() {
-                Ok(s) => return Ok((s, endpoint)),
-                Err(e) => last = e,
-            }
-        }
-        Err(NetConfigError {
-            key: last.key,
-            reason: format!("{} (after {ATTEMPTS} ports)", last.reason),
-        })
-    }
 }
 
 #[cfg(test)]

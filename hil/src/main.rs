@@ -87,7 +87,7 @@ fn nmea_cmd(a: &NmeaArgs) -> anyhow::Result<()> {
         goal: (a.goal_x, a.goal_y),
         rate_hz: a.rate_hz,
         max_seconds: a.max_seconds,
-        track_range_m: a.track_range_m,
+        contact_range_m: a.contact_range_m,
     };
     let net = NetConfig {
         connect: a.connect.clone(),
@@ -129,10 +129,9 @@ struct NmeaArgs {
     /// Stop after this many seconds.
     #[arg(long)]
     max_seconds: Option<f64>,
-    /// AIS targets farther than this are left out of the tracks, m (the simulator's
-    /// track range).
-    #[arg(long, default_value_t = 200.0)]
-    track_range_m: f32,
+    /// AIS reports farther than this are left out of the frames, m.
+    #[arg(long, default_value_t = 1000.0)]
+    contact_range_m: f32,
     /// Zenoh endpoint to connect to (repeatable).
     #[arg(long)]
     connect: Vec<String>,

@@ -40,8 +40,8 @@ pub struct NmeaNodeConfig {
     pub rate_hz: f64,
     /// Stop after this long (default: at the end of a file input, or on a signal).
     pub max_seconds: Option<f64>,
-    /// AIS targets farther than this are left out of the frame's tracks, m.
-    pub track_range_m: f32,
+    /// AIS reports farther than this are left out of the frames, m.
+    pub contact_range_m: f32,
 }
 
 /// What the bridge did.
@@ -105,7 +105,7 @@ pub fn run(
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring the sensor publisher: {e}"))?;
     let bridge = Arc::new(Mutex::new(NmeaBridge::new(NmeaConfig {
-        track_range_m: cfg.track_range_m,
+        contact_range_m: cfg.contact_range_m,
         ..NmeaConfig::new(cfg.vessel, cfg.origin)
     })));
     bridge

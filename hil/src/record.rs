@@ -444,7 +444,7 @@ type WireBody = (Topic, &'static str, wire::Kind, u32, usize, Vec<BodyField>);
 /// to the protocol's body lengths, so a change of the wire format cannot leave the
 /// recorded layout statement stale unnoticed.
 fn wire_bodies() -> [WireBody; 3] {
-    use portpilot_protocol::{BOUNDARY_DIRS, MAX_TRACKS};
+    use portpilot_protocol::{BOUNDARY_DIRS, MAX_AIS_REPORTS, MAX_PLOTS};
     let f = |d: &str, n: usize| (d.to_string(), n);
     [
         (
@@ -470,11 +470,21 @@ fn wire_bodies() -> [WireBody; 3] {
                     ),
                     4 * RADAR_SECTORS,
                 ),
+                f(
+                    "scan.start scan.width: f32 (rad; the sector swept, clockwise from the bow)",
+                    8,
+                ),
                 (
                     format!(
-                        "tracks[{MAX_TRACKS}]: dx dy (m) dvx dvy (m/s) age_s (s): f32, flags: u32 (bit 0 = valid)"
+                        "plots[{MAX_PLOTS}]: range_m (m) bearing (rad clockwise from the bow): f32, flags: u32 (bit 0 = valid)"
                     ),
-                    24 * MAX_TRACKS,
+                    12 * MAX_PLOTS,
+                ),
+                (
+                    format!(
+                        "ais[{MAX_AIS_REPORTS}]: mmsi: u32, x y (m) cog (rad CCW from east) sog (m/s) age_s (s): f32, flags: u32 (bit 0 = valid, bit 1 = class B)"
+                    ),
+                    28 * MAX_AIS_REPORTS,
                 ),
                 (
                     format!(
@@ -512,8 +522,9 @@ fn wire_bodies() -> [WireBody; 3] {
                 f(
                     "ticks overruns frames_ok frames_crc frames_malformed frames_invalid \
                      frames_out_of_order frames_missed stale_events stuck_events \
-                     policy_non_finite shield_overrides failsafe_ticks: u64",
-                    104,
+                     policy_non_finite shield_overrides failsafe_ticks contacts_rejected \
+                     tracker_overflow: u64",
+                    120,
                 ),
             ],
         ),

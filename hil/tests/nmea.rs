@@ -13,7 +13,7 @@ use portpilot_hil::nmea::{
 };
 use portpilot_protocol::geo::GeoOrigin;
 use portpilot_protocol::messages::{Command, Mode, SensorFrame};
-use portpilot_protocol::{BOUNDARY_DIRS, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTORS};
+use portpilot_protocol::{BOUNDARY_DIRS, RADAR_MAX_RANGE_M, RADAR_SECTORS};
 
 const STREAM: &[u8] = include_bytes!("data/sf_bay_stream.nmea");
 const SF_ORIGIN: GeoOrigin = GeoOrigin {
@@ -24,7 +24,7 @@ const T0: u64 = 1_000_000_000_000;
 
 fn config() -> NmeaConfig {
     NmeaConfig {
-        track_range_m: 10_000.0,
+        contact_range_m: 10_000.0,
         ..NmeaConfig::new(7, SF_ORIGIN)
     }
 }
@@ -400,6 +400,8 @@ fn expected_stream_counters() -> NmeaCounters {
         ais_unsupported_type: 1,
         ais_no_position: 0,
         ais_targets_evicted: 0,
+        ais_no_motion: 0,
+        contacts_dropped: 0,
     }
 }
 
@@ -457,21 +459,24 @@ fn recorded_stream_fills_the_frame() {
     );
     assert!(f.validate().is_ok());
 
-    // Tracks: nearest first, relative to own in world axes, within the 10 km test range:
-    // 538090443 reported off Portugal and the class B 367430530 (10.2 km east) are out.
-    assert_eq!((st.tracks, st.targets), (4, 6));
-    let valid: Vec<_> = f.tracks.iter().filter(|t| t.valid).collect();
+    // AIS reports received since the last frame, within the 10 km test range, as
+    // reported: 538090443 reported off Portugal and the class B 367430530 (10.2 km
+    // east) are out.
+    assert_eq!((st.ais_reports, st.targets), (4, 6));
+    let valid: Vec<_> = f.ais.iter().filter(|a| a.valid).collect();
     assert_eq!(valid.len(), 4);
-    let d: Vec<f32> = valid.iter().map(|t| t.dx.hypot(t.dy)).collect();
-    assert!(d.windows(2).all(|w| w[0] <= w[1]), "{d:?}");
     let t = b.target(366_053_209).unwrap();
     let (tx, ty) = SF_ORIGIN.to_local(t.lat_deg, t.lon_deg);
-    let slot = valid
+    let r = valid
         .iter()
-        .find(|s| (s.dx as f64 - tx).abs() < 0.01 && (s.dy as f64 - ty).abs() < 0.01)
-        .expect("stationary target at its reported position");
-    // Stationary target (SOG 0): relative velocity is minus own velocity.
-    assert!((slot.dvx + u).abs() < 1e-4 && slot.dvy.abs() < 1e-4 && slot.age_s == 0.0);
+        .find(|r| r.mmsi == 366_053_209)
+        .expect("the stationary target's report");
+    assert!((r.x as f64 - tx).abs() < 0.01 && (r.y as f64 - ty).abs() < 0.01);
+    assert!(r.sog == 0.0 && r.age_s == 0.0 && !r.class_b, "{r:?}");
+    // Each report goes out once: the next frame has none.
+    let mut g = SensorFrame::default();
+    let st2 = b.fill_frame(T0 + 500_000_000, &mut g);
+    assert!(st2.ais_reports == 0 && g.ais.iter().all(|a| !a.valid));
     assert!(
         tx > 3000.0 && ty < 0.0,
         "366053209 is east-south-east of the origin"
@@ -748,14 +753,14 @@ fn own_at_origin(b: &mut NmeaBridge, now: u64) {
 }
 
 #[test]
-fn tracks_nearest_first_limited_by_count_range_and_age() {
+fn contacts_go_out_once_within_range_and_capacity() {
     let mut b = NmeaBridge::new(NmeaConfig {
-        track_range_m: 1000.0,
-        track_max_age_s: 60.0,
+        contact_range_m: 1000.0,
         ..config()
     });
     own_at_origin(&mut b, T0);
-    // Twelve targets due north at 50, 100, ... 600 m (the 12th beyond K = 8), one at 1.5 km.
+    // Twelve targets due north at 50, 100, ... 600 m, one at 1.5 km: thirteen stations
+    // before one frame, which holds MAX_AIS_REPORTS; the oldest five are dropped.
     for k in 1..=12u32 {
         let lat = 37.805 + f64::from(50 * k) / 1852.0 / 60.0 * 1852.0 / 1853.0;
         b.push_bytes(
@@ -769,16 +774,21 @@ fn tracks_nearest_first_limited_by_count_range_and_age() {
     );
     let mut f = SensorFrame::default();
     let st = b.fill_frame(T0 + 500_000_000, &mut f);
-    assert_eq!((st.tracks, st.targets), (MAX_TRACKS, 13));
-    for (i, t) in f.tracks.iter().enumerate() {
+    assert_eq!(b.counters().contacts_dropped, 5);
+    // The newest eight: stations 6..=12 in range, the one at 1.5 km left out.
+    assert_eq!((st.ais_reports, st.targets), (7, 13));
+    for (i, r) in f.ais.iter().take(7).enumerate() {
         assert!(
-            t.valid && t.dx.abs() < 0.5 && (t.dy - 50.0 * (i as f32 + 1.0)).abs() < 2.0,
-            "{i}: {t:?}"
+            r.valid && r.mmsi == 300_000_006 + i as u32 && r.x.abs() < 0.5,
+            "{i}: {r:?}"
         );
-        assert!((t.age_s - 0.5).abs() < 1e-6);
+        assert!((r.y - 50.0 * (i as f32 + 6.0)).abs() < 2.0, "{i}: {r:?}");
+        assert!((r.age_s - 0.5).abs() < 1e-6);
     }
+    assert!(!f.ais[7].valid);
     assert!(f.validate().is_ok());
-    // A moving target is dead-reckoned: 10 kn east, 6 s old -> 30.9 m east of its report.
+    // A moving target's report keeps its reported position and its age: the tracker
+    // carries it forward. 10 kn east, 6 s old.
     let mut b = NmeaBridge::new(config());
     own_at_origin(&mut b, T0);
     b.push_bytes(
@@ -787,17 +797,64 @@ fn tracks_nearest_first_limited_by_count_range_and_age() {
     );
     b.fill_frame(T0 + 6_000_000_000, &mut f);
     let v = 10.0 * 1852.0 / 3600.0;
+    let r = f.ais[0];
     assert!(
-        (f.tracks[0].dx - 6.0 * v).abs() < 0.05 && (f.tracks[0].dvx - v).abs() < 1e-3,
-        "{:?}",
-        f.tracks[0]
+        r.valid && r.x.abs() < 0.05 && (r.sog - v).abs() < 1e-3,
+        "{r:?}"
     );
-    assert!((f.tracks[0].age_s - 6.0).abs() < 1e-6);
-    // Too old for a frame (200 s default), then forgotten (600 s).
-    let st = b.fill_frame(T0 + 201_000_000_000, &mut f);
-    assert!(st.tracks == 0 && st.targets == 1 && !f.tracks[0].valid);
+    assert!(r.cog.abs() < 1e-6, "east is world angle 0: {r:?}");
+    assert!((r.age_s - 6.0).abs() < 1e-6);
+    // Forgotten from the table after 600 s.
     let st = b.fill_frame(T0 + 601_000_000_000, &mut f);
     assert_eq!(st.targets, 0);
+}
+
+#[test]
+fn radar_target_sentences_become_plots() {
+    let mut b = NmeaBridge::new(config());
+    own_at_origin(&mut b, T0);
+    // Heading 090 true (east) for this test.
+    b.push_bytes(T0, sentence('$', "HEHDT,90.0,T").as_bytes());
+    // Target 1: 0.05 nm at 045 relative; target 2: 100 m at 180 true (south: 090
+    // relative to an eastbound ship); target 3: lost; target 4: beyond radar range.
+    for body in [
+        "RATTM,01,0.05,45.0,R,1.0,270.0,T,0.01,1.0,N,,T,,",
+        "RATTM,02,0.1,180.0,T,0.0,0.0,T,0.1,0.0,K,,T,,",
+        "RATTM,03,0.05,10.0,R,0.0,0.0,T,,,N,,L,,",
+        "RATTM,04,0.5,10.0,R,0.0,0.0,T,,,N,,T,,",
+    ] {
+        b.push_bytes(T0, sentence('$', body).as_bytes());
+    }
+    // Target 5 by position: 100 m north of the origin (270 relative to an eastbound ship).
+    let north = 100.0 / 111_000.0;
+    let lat_min = (37.805 + north - 37.0) * 60.0;
+    b.push_bytes(
+        T0,
+        sentence(
+            '$',
+            &format!("RATLL,05,37{lat_min:07.4},N,12222.8000,W,,,T,"),
+        )
+        .as_bytes(),
+    );
+    let mut f = SensorFrame::default();
+    let st = b.fill_frame(T0, &mut f);
+    assert_eq!(st.plots, 3, "{:?}", f.plots);
+    assert_eq!(b.counters().not_valid, 1, "the lost target");
+    let p = f.plots;
+    assert!((p[0].range_m - 92.6).abs() < 0.01 && (p[0].bearing - 45f32.to_radians()).abs() < 1e-5);
+    assert!(
+        (p[1].range_m - 100.0).abs() < 0.01 && (p[1].bearing - 90f32.to_radians()).abs() < 1e-4
+    );
+    assert!((p[2].range_m - 100.0).abs() < 1.0, "{:?}", p[2]);
+    assert!(
+        (p[2].bearing - 270f32.to_radians()).abs() < 0.01,
+        "{:?}",
+        p[2]
+    );
+    assert_eq!(f.scan.width, 0.0, "an ARPA reports targets, not sweeps");
+    // Sent once.
+    let st = b.fill_frame(T0 + 500_000_000, &mut f);
+    assert!(st.plots == 0 && f.plots.iter().all(|p| !p.valid));
 }
 
 #[test]

@@ -77,7 +77,7 @@ fn a_recorded_stream_becomes_frames_and_commands_become_htc_sentences() {
         ])
         .args(["--origin-lat", "37.805", "--origin-lon", "-122.38"])
         .args([
-            "--track-range-m",
+            "--contact-range-m",
             "20000",
             "--rate-hz",
             "10",
@@ -140,11 +140,11 @@ fn a_recorded_stream_becomes_frames_and_commands_become_htc_sentences() {
     assert!((f.own.u - 5.0 * 0.514_444).abs() < 0.3, "u {}", f.own.u);
     let counts: Vec<usize> = fs
         .iter()
-        .map(|f| f.tracks.iter().filter(|t| t.valid).count())
+        .map(|f| f.ais.iter().filter(|a| a.valid).count())
         .collect();
     assert!(
-        f.tracks.iter().any(|t| t.valid),
-        "AIS targets become tracks: {counts:?} {report}"
+        counts.iter().any(|&n| n > 0),
+        "AIS reports reach the frames: {counts:?} {report}"
     );
     let back = sentences_back.lock().unwrap();
     let htc: Vec<_> = back.iter().filter(|l| l.contains("HTC")).collect();

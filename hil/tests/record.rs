@@ -91,7 +91,7 @@ fn record_run(
         ticks: 0,
     };
     let mut frame = SensorFrame::default();
-    let mut buf = [0u8; 512];
+    let mut buf = [0u8; 1024];
     let mut snaps = Vec::new();
     let mut demands = vec![
         Demand {
@@ -269,7 +269,13 @@ fn a_sim_run_round_trips_channels_schemas_counts_and_bytes() {
                 text.contains(&format!("schema_hash: 0x{hash:08x}")),
                 "{text}"
             );
-            assert!(text.contains("wire_version: 1"), "{text}");
+            assert!(
+                text.contains(&format!(
+                    "wire_version: {}",
+                    portpilot_protocol::wire::VERSION
+                )),
+                "{text}"
+            );
             assert_eq!(c.metadata["schema_hash"], format!("0x{hash:08x}"));
         } else {
             let schema: Value = serde_json::from_slice(&c.schema_data).expect("JSON schema");
@@ -672,7 +678,7 @@ fn throughput_of_a_12_vessel_run() {
     let ticks = 1200u32;
     let mut frames: Vec<Vec<VesselTick>> = Vec::new();
     let mut scenes = Vec::new();
-    let (mut frame, mut buf) = (SensorFrame::default(), [0u8; 512]);
+    let (mut frame, mut buf) = (SensorFrame::default(), [0u8; 1024]);
     let mut demands = vec![
         Demand {
             yaw_rate: 0.0,

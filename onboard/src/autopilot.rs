@@ -11,12 +11,16 @@
 //!    and a field out of range are told apart for the failsafe's counters.
 //! 2. **Failsafe** ([`crate::failsafe`]): run the policy, hold the previous command, or
 //!    command the minimum-risk state.
-//! 3. On a run: `portpilot_protocol::observe` -> [`Network::step`] (after a reset when
+//! 3. **Tracker** ([`crate::tracker`]): every fresh frame's radar plots and AIS reports
+//!    update the tracks, whatever the failsafe decides (a latched vessel keeps tracking,
+//!    so it does not resume blind); a new mission starts an empty track table.
+//! 4. On a run: `portpilot_protocol::observe` (the frame and the tracks) ->
+//!    [`Network::step`] (after a reset when
 //!    the failsafe has just released: the policy restarts from a zero state, as at an
 //!    episode start) -> a non-finite output latches the failsafe (and resets the network,
 //!    whose state it has poisoned) -> `ActionSpec::to_demands` (clipped mean) ->
-//!    [`Shield::check`].
-//! 4. **Command**: `vessel_id`, `seq` (+1 per tick, from 1), `stamp_ns = now`,
+//!    [`Shield::check`] (against the same tracks).
+//! 5. **Command**: `vessel_id`, `seq` (+1 per tick, from 1), `stamp_ns = now`,
 //!    `sensor_seq` (the last fresh frame's, 0 before the first), the demands, the mode
 //!    and its reasons.
 //!
@@ -34,11 +38,12 @@ use std::sync::Arc;
 use crate::lstm::{Network, PackedMismatch, PackedWeights};
 use crate::policy::{GoldenReport, LoadError, from_policy, load_with_report};
 use crate::shield::{Shield, ShieldConfig, ShieldDecision};
+use crate::tracker::{Tracker, TrackerConfig};
 use portpilot_protocol::messages::{MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE};
 use portpilot_protocol::policy::{Policy, PolicyError};
 use portpilot_protocol::{
-    ActionSpec, Command, Mode, OBS_DIM, ObservationLayout, Reasons, SensorFrame, Status,
-    TICK_PERIOD_NS, WireError, WireMessage, observe,
+    ActionSpec, Command, MAX_TRACKS, Mode, OBS_DIM, ObservationLayout, Reasons, SensorFrame,
+    Status, TICK_PERIOD_NS, Track, WireError, WireMessage, observe,
 };
 
 /// Everything the autopilot is configured with.
@@ -53,6 +58,8 @@ pub struct AutopilotConfig {
     pub failsafe: FailsafeConfig,
     /// Shield parameters. Default [`ShieldConfig::default`].
     pub shield: ShieldConfig,
+    /// Tracker parameters. Default [`TrackerConfig::default`].
+    pub tracker: TrackerConfig,
     /// Whether the shield may override the policy (`false` only for comparisons such as
     /// shielded-vs-unshielded studies). Default `true`.
     pub shield_enabled: bool,
@@ -65,6 +72,7 @@ impl Default for AutopilotConfig {
             tick_period_ns: TICK_PERIOD_NS,
             failsafe: FailsafeConfig::default(),
             shield: ShieldConfig::default(),
+            tracker: TrackerConfig::default(),
             shield_enabled: true,
         }
     }
@@ -88,6 +96,9 @@ pub struct Autopilot {
     golden: GoldenReport,
     failsafe: Failsafe,
     shield: Shield,
+    tracker: Tracker,
+    /// The tracker's tracks of the last fresh frame.
+    tracks: [Track; MAX_TRACKS],
     /// Decode target of the incoming bytes (scratch; may be partly written on error).
     rx: SensorFrame,
     /// The last fresh frame, the one the policy and shield last ran on.
@@ -152,6 +163,7 @@ impl Autopilot {
             ));
         }
         let shield = Shield::new(config.shield).map_err(LoadError::Config)?;
+        let tracker = Tracker::new(config.tracker).map_err(LoadError::Config)?;
         Ok(Self {
             config,
             net,
@@ -159,6 +171,8 @@ impl Autopilot {
             golden,
             failsafe: Failsafe::new(config.failsafe),
             shield,
+            tracker,
+            tracks: [Track::default(); MAX_TRACKS],
             rx: SensorFrame::default(),
             frame: SensorFrame::default(),
             obs: [0.0; OBS_DIM],
@@ -241,7 +255,14 @@ impl Autopilot {
     }
 
     fn process(&mut self, now_ns: u64, event: FrameEvent) -> Command {
-        let (yaw_rate, surge_speed, mode, reasons) = match self.failsafe.on_frame(now_ns, event) {
+        let fresh_before = self.failsafe.counters().frames_ok;
+        let verdict = self.failsafe.on_frame(now_ns, event);
+        if self.failsafe.counters().frames_ok != fresh_before {
+            // A fresh frame: its contacts go to the tracker whatever the verdict.
+            self.tracker.update(&self.rx);
+            self.tracker.tracks(&mut self.tracks);
+        }
+        let (yaw_rate, surge_speed, mode, reasons) = match verdict {
             Verdict::Failsafe(r) => failsafe_demands(r),
             Verdict::Hold => (
                 self.last.yaw_rate,
@@ -276,7 +297,7 @@ impl Autopilot {
         if reset_policy {
             self.net.reset();
         }
-        observe(&self.frame, &mut self.obs);
+        observe(&self.frame, &self.tracks, &mut self.obs);
         let (mean, value) = self.net.step(&self.obs);
         let finite = mean.iter().all(|m| m.is_finite()) && value.is_finite();
         if let Some(r) = self.failsafe.on_policy_output(finite) {
@@ -289,7 +310,7 @@ impl Autopilot {
             self.last_shield = None;
             return (yaw, surge, Mode::Autonomous, Reasons::NONE);
         }
-        let d = self.shield.check(&self.frame, yaw, surge);
+        let d = self.shield.check(&self.frame, &self.tracks, yaw, surge);
         self.last_shield = Some(d);
         if d.overridden {
             (d.yaw_rate, d.surge, Mode::ShieldOverride, d.reasons)
@@ -333,6 +354,8 @@ impl Autopilot {
             policy_non_finite: c.policy_non_finite,
             shield_overrides: self.shield_overrides,
             failsafe_ticks: c.failsafe_ticks,
+            contacts_rejected: self.tracker.counters().contacts_rejected,
+            tracker_overflow: self.tracker.counters().overflow,
         }
     }
 
@@ -347,9 +370,19 @@ impl Autopilot {
         self.last_shield
     }
 
-    /// The last fresh frame (the default frame before the first).
+    /// The last frame the policy ran on (the default frame before the first).
     pub fn last_frame(&self) -> &SensorFrame {
         &self.frame
+    }
+
+    /// The tracker's tracks of the last fresh frame.
+    pub fn tracks(&self) -> &[Track; MAX_TRACKS] {
+        &self.tracks
+    }
+
+    /// The tracker.
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
     }
 
     /// The network (its state after the latest step).
@@ -396,5 +429,6 @@ fn check_config(c: &AutopilotConfig) -> Result<(), LoadError> {
     }
     c.failsafe.check().map_err(LoadError::Config)?;
     c.shield.check().map_err(LoadError::Config)?;
+    c.tracker.check().map_err(LoadError::Config)?;
     Ok(())
 }

@@ -8,10 +8,11 @@
 //! # Code map
 //!
 //! * [`autopilot`]: [`Autopilot`] — construction (policy loading, configuration) and the
-//!   tick: decode -> failsafe -> observe -> LSTM step -> shield -> command.
+//!   tick: decode -> failsafe -> tracker -> observe -> LSTM step -> shield -> command.
 //! * [`policy`]: policy-file loading and the golden-vector self-test; [`LoadError`].
 //! * [`lstm`]: the batch-1, single-step network ([`lstm::Network`]).
 //! * [`failsafe`]: the failsafe state machine with an injected clock.
+//! * [`tracker`]: the multi-target tracker (radar plots and AIS reports -> tracks).
 //! * [`shield`]: the ship-domain / obstacle shield over a short prediction horizon.
 //! * [`domain`], [`colreg`]: ship domain and COLREG encounter geometry (also used by the
 //!   simulator).
@@ -47,6 +48,7 @@ pub mod shared_weights;
 pub mod shield;
 #[cfg(feature = "node")]
 pub mod stop;
+pub mod tracker;
 
 pub use autopilot::{Autopilot, AutopilotConfig, FrameInput};
 pub use policy::LoadError;

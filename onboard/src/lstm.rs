@@ -254,6 +254,8 @@ pub struct NetworkDims {
 #[derive(Debug, Clone)]
 pub struct Network {
     dims: NetworkDims,
+    /// The state carries over between steps (`false`: reset before every step).
+    memory: bool,
     action: ActionSpec,
     tick_period_ns: u64,
     log_std: [f32; ACTION_DIM],
@@ -434,6 +436,7 @@ impl Network {
 
         let mut net = Self {
             dims,
+            memory: arch.memory,
             action: policy.action,
             tick_period_ns: policy.tick_period_ns,
             log_std,
@@ -471,6 +474,9 @@ impl Network {
     /// (normalised action space, unclipped) and the value estimate. Allocation-free.
     /// Non-finite results are returned as they are, for the caller to judge.
     pub fn step(&mut self, obs: &[f32; OBS_DIM]) -> ([f32; ACTION_DIM], f32) {
+        if !self.memory {
+            self.reset();
+        }
         let xi = self.dims.xi;
         let (block, _) = self.packed.floats().as_chunks::<PANEL>();
         {

@@ -14,10 +14,13 @@
 //! `horizon_s` (default 20 steps of 1 s). Demands are clamped to the actuator limits
 //! `max_yaw_rate`, `±max_surge`.
 //!
-//! **Targets**: each valid track moves at constant velocity (its relative velocity plus
-//! the own ship's, i.e. over ground). Its position uncertainty grows with the track's age
-//! and the prediction time, `sigma = pos_sigma_m + vel_sigma_m_s * (age + t)`, and every
-//! domain radius involved is inflated by `sigma`.
+//! **Targets**: each valid track of the onboard tracker moves at constant velocity (its
+//! relative velocity plus the own ship's, i.e. over ground). Its position uncertainty is
+//! the tracker's estimate at the frame's time (already grown over the track's age) plus
+//! a margin, and grows with the prediction time `t` at the larger of the tracker's
+//! velocity uncertainty and a floor: `sigma = pos_sigma_m + track.pos_sigma_m +
+//! max(vel_sigma_m_s, track.vel_sigma_m_s) * t`; every domain radius involved is
+//! inflated by `sigma`.
 //!
 //! # Checks, as normalised distances (`>= 1` is safe)
 //!
@@ -67,7 +70,7 @@ use portpilot_protocol::frame::fast_atan2;
 use portpilot_protocol::frame::{world_to_body, wrap_2pi};
 use portpilot_protocol::messages::{
     BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTOR_WIDTH,
-    RADAR_SECTORS, SensorFrame, radar_sector_of,
+    RADAR_SECTORS, SensorFrame, Track, radar_sector_of,
 };
 
 /// Largest number of prediction steps (`horizon_s / step_s`).
@@ -117,10 +120,10 @@ pub struct ShieldConfig {
     /// Radius of a slow target's circular domain, m. Default 12 m (about the mean of the
     /// default domain's four radii).
     pub slow_target_radius_m: f32,
-    /// Position uncertainty of a fresh track, m. Default 1 m.
+    /// Position margin added to every track's own position uncertainty, m. Default 1 m.
     pub pos_sigma_m: f32,
-    /// Growth of the position uncertainty per second of track age and prediction,
-    /// m/s. Default 0.2 m/s (a velocity error of 0.2 m/s).
+    /// Least growth of the position uncertainty per second of prediction, m/s (the
+    /// track's velocity uncertainty when larger). Default 0.2 m/s.
     pub vel_sigma_m_s: f32,
     /// Clearance kept from land and obstacles, m. Default 3 m (1.5 hull lengths).
     pub land_margin_m: f32,
@@ -284,8 +287,10 @@ struct Target {
     c: f32,
     s: f32,
     slow: bool,
-    /// Track age, s.
-    age: f32,
+    /// The track's position standard deviation at the frame's time, m.
+    pos_sigma: f32,
+    /// The track's velocity standard deviation, m/s.
+    vel_sigma: f32,
 }
 
 /// The shield (see the module docs). Holds only fixed-size scratch space.
@@ -445,15 +450,15 @@ impl Shield {
         &self.config
     }
 
-    /// Position uncertainty (domain inflation) of a track of age `age` at prediction
-    /// time `t`, m.
+    /// Position uncertainty (domain inflation) of a target at prediction time `t`, m.
     #[inline]
-    fn sigma(&self, age: f32, t: f32) -> f32 {
-        self.config.pos_sigma_m + self.config.vel_sigma_m_s * (age + t)
+    fn sigma(&self, tg: &Target, t: f32) -> f32 {
+        self.config.pos_sigma_m + tg.pos_sigma + self.config.vel_sigma_m_s.max(tg.vel_sigma) * t
     }
 
-    /// Reads a frame into the prediction's own state, targets and obstacle map.
-    fn prepare(&mut self, frame: &SensorFrame) {
+    /// Reads a frame and its tracks into the prediction's own state, targets and
+    /// obstacle map.
+    fn prepare(&mut self, frame: &SensorFrame, tracks: &[Track; MAX_TRACKS]) {
         let cfg = self.config;
         let o = &frame.own;
         self.own = (o.u, o.v, o.r);
@@ -468,7 +473,7 @@ impl Shield {
             }
         }
         self.n_targets = 0;
-        for t in frame.tracks.iter().filter(|t| t.valid) {
+        for t in tracks.iter().filter(|t| t.valid) {
             let (px, py) = world_to_body(t.dx, t.dy, o.psi);
             let (rvx, rvy) = world_to_body(t.dvx, t.dvy, o.psi);
             let range = px.hypot(py);
@@ -476,7 +481,20 @@ impl Shield {
 
             let (vx, vy) = (rvx + o.u, rvy + o.v);
             let speed = vx.hypot(vy);
-            let reach = self.reach0 + self.sigma(t.age_s, horizon);
+            let pos_sigma = if t.pos_sigma_m.is_finite() {
+                t.pos_sigma_m.max(0.0)
+            } else {
+                f32::INFINITY
+            };
+            let vel_sigma = if t.vel_sigma_m_s.is_finite() {
+                t.vel_sigma_m_s.max(0.0)
+            } else {
+                f32::INFINITY
+            };
+            let reach = self.reach0
+                + cfg.pos_sigma_m
+                + pos_sigma
+                + cfg.vel_sigma_m_s.max(vel_sigma) * horizon;
             if range - (own_speed_bound + speed) * horizon > reach {
                 continue; // cannot come near within the horizon
             }
@@ -495,7 +513,8 @@ impl Shield {
                     c,
                     s,
                     slow,
-                    age: t.age_s,
+                    pos_sigma,
+                    vel_sigma,
                 };
                 self.n_targets += 1;
             }
@@ -618,7 +637,7 @@ impl Shield {
             (hc, hs) = rotate(mc, ms, sh, ch);
 
             for tg in targets {
-                let sigma = self.sigma(tg.age, t);
+                let sigma = self.sigma(tg, t);
                 let (rx, ry) = (x - (tg.x + tg.vx * t), y - (tg.y + tg.vy * t));
                 let d2 = rx * rx + ry * ry;
                 let reach = self.reach0 + sigma;
@@ -674,21 +693,35 @@ impl Shield {
         }
     }
 
-    /// The assessment of one command against a frame (diagnostics and tests).
-    pub fn assess(&mut self, frame: &SensorFrame, yaw_rate: f32, surge: f32) -> Assessment {
-        self.prepare(frame);
+    /// The assessment of one command against a frame and its tracks (diagnostics, tests
+    /// and the simulator's predicted-risk reward term).
+    pub fn assess(
+        &mut self,
+        frame: &SensorFrame,
+        tracks: &[Track; MAX_TRACKS],
+        yaw_rate: f32,
+        surge: f32,
+    ) -> Assessment {
+        self.prepare(frame, tracks);
         self.evaluate(yaw_rate, surge, f32::NEG_INFINITY)
     }
 
-    /// Checks the policy's demands against a (validated) frame and returns what to
-    /// command. Non-finite demands are treated as a stop (0, 0).
-    pub fn check(&mut self, frame: &SensorFrame, yaw_rate: f32, surge: f32) -> ShieldDecision {
+    /// Checks the policy's demands against a (validated) frame and the tracker's tracks
+    /// of it, and returns what to command. Non-finite demands are treated as a stop
+    /// (0, 0).
+    pub fn check(
+        &mut self,
+        frame: &SensorFrame,
+        tracks: &[Track; MAX_TRACKS],
+        yaw_rate: f32,
+        surge: f32,
+    ) -> ShieldDecision {
         let (yaw_rate, surge) = if yaw_rate.is_finite() && surge.is_finite() {
             (yaw_rate, surge)
         } else {
             (0.0, 0.0)
         };
-        self.prepare(frame);
+        self.prepare(frame, tracks);
         // Only "safe or not" matters for the policy's command: stop at the first violation.
         let policy = self.evaluate(yaw_rate, surge, SAFE_FLOOR);
         if policy.is_safe() {

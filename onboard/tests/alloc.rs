@@ -7,7 +7,8 @@
 mod common;
 
 use common::{
-    boxed_in, clutter, config, head_on, open_water, quay_ahead, random_policy, trigger_policy,
+    boxed_in, clutter, config, head_on, open_water, plot_flood, quay_ahead, random_policy,
+    trigger_policy,
 };
 use portpilot_onboard::autopilot::{Autopilot, FrameInput};
 use portpilot_protocol::messages::SensorFrame;
@@ -70,6 +71,7 @@ enum Step {
     Quay,
     Boxed,
     Clutter,
+    Flood,
     Nothing,
     Crc,
     Truncated,
@@ -101,6 +103,8 @@ const CYCLE: &[(Step, u32)] = &[
     (Step::Open, 5),
     (Step::Clutter, 1),
     (Step::Open, 5),
+    (Step::Flood, 6),
+    (Step::Open, 5),
 ];
 
 struct Driver {
@@ -130,6 +134,7 @@ impl Driver {
                     Step::Quay => quay_ahead(s, 2.0, 15.0),
                     Step::Boxed => boxed_in(s, 2.5, 4.0, false),
                     Step::Clutter => clutter(s),
+                    Step::Flood => plot_flood(s),
                     Step::WrongVessel => SensorFrame {
                         vessel_id: 9,
                         ..open_water(s, 2.0)

@@ -203,9 +203,17 @@ fn the_shield_acts_inside_the_tick() {
     // A held tick keeps the override (and counts it).
     let h = ap.tick(7 * T, FrameInput::Nothing);
     assert_eq!((h.mode, h.reasons), (c.mode, c.reasons));
+    // The tracker still holds the head-on vessel it lost sight of: the shield keeps clear
+    // of its coasting track.
     let c = ap.tick_frame(8 * T, &open_water(8, 2.0));
+    assert_eq!(c.mode, Mode::ShieldOverride);
+    assert!(c.reasons.contains(Reasons::SHIELD_VESSEL));
+    // A new mission starts from an empty track table: open water is open.
+    let mut next = open_water(9, 2.0);
+    next.mission = 1;
+    let c = ap.tick_frame(9 * T, &next);
     assert_eq!(c.mode, Mode::Autonomous);
-    assert_eq!(ap.status().shield_overrides, 4);
+    assert_eq!(ap.status().shield_overrides, 5);
     assert!(ap.last_shield_decision().is_some());
     // Disabled, the same head-on passes through.
     let cfg = AutopilotConfig {
@@ -344,13 +352,20 @@ fn every_command_is_finite_and_valid_under_random_inputs() {
     for k in 0..3000u64 {
         let mut f = open_water(k + 1, rng.range(0.0, 3.0));
         f.own.r = rng.range(-0.5, 0.5);
-        for t in f.tracks.iter_mut().take((k % 4) as usize) {
-            t.dx = rng.range(-150.0, 150.0);
-            t.dy = rng.range(-150.0, 150.0);
-            t.dvx = rng.range(-4.0, 4.0);
-            t.dvy = rng.range(-4.0, 4.0);
-            t.age_s = rng.range(0.0, 5.0);
-            t.valid = true;
+        f.scan.width = rng.range(0.0, core::f32::consts::TAU);
+        for p in f.plots.iter_mut().take((k % 7) as usize) {
+            p.range_m = rng.range(0.0, 200.0);
+            p.bearing = rng.range(0.0, 6.2);
+            p.valid = true;
+        }
+        for (j, a) in f.ais.iter_mut().take((k % 3) as usize).enumerate() {
+            a.mmsi = 1 + j as u32;
+            a.x = rng.range(-150.0, 150.0);
+            a.y = rng.range(-150.0, 150.0);
+            a.cog = rng.range(-3.0, 3.0);
+            a.sog = rng.range(0.0, 4.0);
+            a.age_s = rng.range(0.0, 5.0);
+            a.valid = true;
         }
         for r in f.radar.iter_mut() {
             if rng.unit() < 0.2 {

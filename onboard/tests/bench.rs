@@ -18,7 +18,7 @@ use common::{Rng, config, random_obs, random_policy};
 use portpilot_onboard::autopilot::{Autopilot, FrameInput};
 use portpilot_onboard::lstm::Network;
 use portpilot_onboard::shield::{Shield, ShieldConfig};
-use portpilot_protocol::messages::{OwnState, SensorFrame, Track};
+use portpilot_protocol::messages::{OwnState, SensorFrame};
 use portpilot_protocol::{Mode, RADAR_MAX_RANGE_M, RADAR_SECTORS, TICK_PERIOD_NS, WireMessage};
 use std::hint::black_box;
 use std::time::Instant;
@@ -144,14 +144,7 @@ fn transit_frame(k: usize, rng: &mut Rng) -> SensorFrame {
     for (tx, ty, vx, vy) in targets {
         let (dx, dy) = (tx - f.own.x, ty - y);
         if dx.hypot(dy) < RADAR_MAX_RANGE_M {
-            f.tracks[n] = Track {
-                dx,
-                dy,
-                dvx: vx,
-                dvy: vy - 2.0,
-                age_s: rng.range(0.0, 1.0),
-                valid: true,
-            };
+            common::add_vessel(&mut f, n, (tx, ty), (vx, vy));
             n += 1;
             let bearing = (dx.atan2(dy)).rem_euclid(core::f32::consts::TAU);
             let s = portpilot_protocol::messages::radar_sector_of(bearing);
@@ -340,17 +333,11 @@ fn bench_shield_worst_case() {
     let mut rng = Rng(5);
     let mut times = Vec::with_capacity(TICKS);
     for k in 0..TICKS + WARMUP {
-        let mut f = common::boxed_in(1, 2.5, 4.0 + rng.range(0.0, 0.5), true);
-        f.tracks[0] = Track {
-            dx: 3.0,
-            dy: 20.0,
-            dvx: 0.0,
-            dvy: -3.0,
-            age_s: 0.5,
-            valid: true,
-        };
+        let f = common::boxed_in(1, 2.5, 4.0 + rng.range(0.0, 0.5), true);
+        let mut tracks = common::no_tracks();
+        tracks[0] = common::track(3.0, 20.0, 0.0, -3.0);
         let t0 = Instant::now();
-        let d = sh.check(&f, 0.0, 2.0);
+        let d = sh.check(&f, &tracks, 0.0, 2.0);
         let dt = t0.elapsed().as_nanos() as u64;
         assert!(d.overridden);
         if k >= WARMUP {
@@ -369,9 +356,11 @@ fn bench_shield_head_on_override() {
     let mut rng = Rng(9);
     let mut times = Vec::with_capacity(TICKS);
     for k in 0..TICKS + WARMUP {
-        let f = common::head_on(1, 2.0, rng.range(40.0, 70.0), rng.range(1.5, 2.5));
+        let (range, speed) = (rng.range(40.0, 70.0), rng.range(1.5, 2.5));
+        let f = common::head_on(1, 2.0, range, speed);
+        let tracks = common::head_on_tracks(2.0, range, speed);
         let t0 = Instant::now();
-        let d = sh.check(&f, 0.0, 2.0);
+        let d = sh.check(&f, &tracks, 0.0, 2.0);
         let dt = t0.elapsed().as_nanos() as u64;
         assert!(d.overridden);
         if k >= WARMUP {
@@ -410,8 +399,7 @@ impl ClosedLoop {
         }
     }
 
-    fn frame(&self, seq: u64, rng: &mut Rng) -> SensorFrame {
-        let (vx, vy) = (self.u * self.psi.cos(), self.u * self.psi.sin());
+    fn frame(&self, seq: u64) -> SensorFrame {
         let mut f = SensorFrame {
             vessel_id: 1,
             seq,
@@ -439,14 +427,7 @@ impl ClosedLoop {
             let (dx, dy) = (tx - self.x, ty - self.y);
             let d = dx.hypot(dy);
             if d < RADAR_MAX_RANGE_M && d > 1.5 {
-                f.tracks[n] = Track {
-                    dx,
-                    dy,
-                    dvx: tvx - vx,
-                    dvy: tvy - vy,
-                    age_s: rng.range(0.0, 1.0),
-                    valid: true,
-                };
+                common::add_vessel(&mut f, n, (tx, ty), (tvx, tvy));
                 n += 1;
                 let b = portpilot_protocol::frame::relative_bearing_cw(dx, dy, self.psi);
                 let s = portpilot_protocol::messages::radar_sector_of(b);
@@ -487,14 +468,13 @@ fn bench_tick_closed_loop_hidden_128() {
     let p = random_policy(128, 128, [128, 128], 1);
     let mut ap = Autopilot::from_policy(&p, config()).unwrap();
     let mut world = ClosedLoop::new();
-    let mut rng = Rng(11);
     let mut wire = vec![0u8; SensorFrame::WIRE_LEN];
     let mut times = Vec::with_capacity(TICKS);
     let mut base = Vec::with_capacity(TICKS);
     let mut sink = 0.0f32;
     let (mut overrides, mut no_safe, mut failsafe) = (0usize, 0usize, 0usize);
     for k in 0..TICKS + WARMUP {
-        let f = world.frame(k as u64 + 1, &mut rng);
+        let f = world.frame(k as u64 + 1);
         f.encode(&mut wire).unwrap();
         let tb = time_baseline(&mut sink);
         let t0 = Instant::now();

@@ -117,3 +117,41 @@ fn self_test_reports_overflowing_weights() {
         "{err:?}"
     );
 }
+
+#[test]
+fn a_memoryless_network_forgets_between_steps_and_survives_its_file() {
+    let mut p = random_policy(128, 128, [128, 128], 21);
+    p.arch = p.arch.clone().memoryless();
+    assert!(
+        p.arch
+            .layers
+            .iter()
+            .any(|l| l.contains("state reset every step"))
+    );
+    // Through the file: the flag is kept.
+    let back = portpilot_protocol::policy::Policy::from_bytes(
+        &p.to_bytes().unwrap(),
+        &portpilot_protocol::policy::Expect::default(),
+    )
+    .unwrap();
+    assert!(!back.arch.memory);
+    let mut net = Network::new(&back).unwrap();
+    let mut fresh = Network::new(&back).unwrap();
+    let mut rng = Rng(8);
+    let mut differs_from_memory = false;
+    let mut with_memory = Network::new(&random_policy(128, 128, [128, 128], 21)).unwrap();
+    for _ in 0..50 {
+        let obs = random_obs(&mut rng);
+        let a = net.step(&obs);
+        fresh.reset();
+        let b = fresh.step(&obs);
+        assert_eq!(a.0.map(f32::to_bits), b.0.map(f32::to_bits));
+        assert_eq!(a.1.to_bits(), b.1.to_bits());
+        let c = with_memory.step(&obs);
+        differs_from_memory |= c.0 != a.0;
+    }
+    assert!(
+        differs_from_memory,
+        "the same weights with memory act otherwise"
+    );
+}

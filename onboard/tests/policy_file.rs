@@ -250,7 +250,7 @@ fn an_observation_dimension_other_than_this_builds_is_refused() {
         e,
         LoadError::ObsDim {
             file: 97,
-            build: 98
+            build: portpilot_protocol::OBS_DIM as u32
         }
     );
 }

@@ -6,7 +6,8 @@ use core::f32::consts::{PI, TAU};
 /// Wraps an angle to `(-pi, pi]`.
 #[inline]
 pub fn wrap_pi(a: f32) -> f32 {
-    let mut w = a % TAU;
+    // Within a turn the remainder is the angle itself.
+    let mut w = if a.abs() < TAU { a } else { a % TAU };
     if w <= -PI {
         w += TAU;
     } else if w > PI {
@@ -18,7 +19,7 @@ pub fn wrap_pi(a: f32) -> f32 {
 /// Wraps an angle to `[0, 2 pi)`.
 #[inline]
 pub fn wrap_2pi(a: f32) -> f32 {
-    let w = a % TAU;
+    let w = if a.abs() < TAU { a } else { a % TAU };
     let w = if w < 0.0 { w + TAU } else { w };
     // `-tiny % TAU + TAU` can round up to exactly TAU.
     if w >= TAU { 0.0 } else { w }

@@ -18,7 +18,7 @@
 //!   from world `+x` (east)**, wrapped to `(-pi, pi]`. A compass heading is
 //!   `90 deg - psi` (see [`frame::compass_deg_from_heading`]).
 //! * **Surge** `u` (m/s, along body `x`), **sway** `v` (m/s, along body `y`, positive to
-//!   port) and **yaw rate** `r` (rad/s, positive counter-clockwise, i.e. turning to
+//!   port); in a `SensorFrame` both are the velocity over ground (current included) and **yaw rate** `r` (rad/s, positive counter-clockwise, i.e. turning to
 //!   port). A starboard turn is a **negative** yaw rate.
 //! * **Relative bearing** of a point, as mariners use it: degrees or radians measured
 //!   **clockwise from the bow**, in `[0, 2 pi)`; starboard side is `(0, pi)`. See
@@ -50,8 +50,8 @@ pub mod wire;
 
 pub use action::{ACTION_DIM, ActionSpec};
 pub use messages::{
-    BOUNDARY_DIRS, Command, MAX_TRACKS, Mode, RADAR_MAX_RANGE_M, RADAR_SECTORS, Reasons,
-    SensorFrame, Status, Track,
+    AisReport, BOUNDARY_DIRS, Command, MAX_AIS_REPORTS, MAX_PLOTS, MAX_TRACKS, Mode,
+    RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, Reasons, SensorFrame, Status, Track,
 };
 pub use observation::{OBS_DIM, ObservationLayout, observe};
 pub use wire::{WireError, WireMessage};

@@ -25,12 +25,23 @@ pub const RADAR_SECTOR_WIDTH: f32 = core::f32::consts::TAU / RADAR_SECTORS as f3
 /// 2 m hull resolves for small targets.
 pub const RADAR_MAX_RANGE_M: f32 = 200.0;
 
-/// Vessel tracks `K`: the 8 nearest vessels inside radar range.
+/// Vessel tracks `K` the policy and the shield read: the onboard tracker's 8 nearest
+/// confirmed tracks inside radar range.
 ///
 /// Stage 3 has 4 USVs and 4 target ships, so every other vessel (7) fits; in the 6v6 and
 /// 12v12 generalisation suites the 8 nearest are the ones that can reach the ship domain
 /// within the shield's horizon, and the radar sectors still show the rest.
 pub const MAX_TRACKS: usize = 8;
+
+/// Radar plots per frame: the detections of the sector the antenna swept during one
+/// tick (72 deg at 24 rpm). A 12 v 12 world has 23 other hulls and a dozen buoys; more
+/// than 32 in one sector means the nearest 32 are kept (the source counts the rest).
+pub const MAX_PLOTS: usize = 32;
+
+/// AIS reports per frame: the reports received during one tick. At class A's 10 s
+/// interval 23 stations send about one report per tick between them; 8 leave room for
+/// turning vessels (3 1/3 s) and bursts.
+pub const MAX_AIS_REPORTS: usize = 8;
 
 /// Directions of the boundary-distance rays: 8, every 45 degrees clockwise from the bow.
 pub const BOUNDARY_DIRS: usize = 8;
@@ -45,7 +56,7 @@ pub const MAX_ABS_POSITION_M: f32 = 100_000.0;
 pub const MAX_ABS_SPEED_M_S: f32 = 30.0;
 /// Largest accepted |yaw rate|, rad/s.
 pub const MAX_ABS_YAW_RATE: f32 = 5.0;
-/// Largest accepted track age, s (older tracks must be dropped by the tracker).
+/// Largest track age the tracker reports, s (older tracks are deleted).
 pub const MAX_TRACK_AGE_S: f32 = 600.0;
 
 /// The own vessel's navigation state in the world frame.
@@ -57,15 +68,17 @@ pub struct OwnState {
     pub y: f32,
     /// Heading, rad, counter-clockwise from east.
     pub psi: f32,
-    /// Surge speed, m/s (body x).
+    /// Velocity over ground along the body x axis (surge), m/s.
     pub u: f32,
-    /// Sway speed, m/s (body y, positive to port).
+    /// Velocity over ground along the body y axis (sway and drift, positive to port), m/s.
     pub v: f32,
     /// Yaw rate, rad/s (positive counter-clockwise).
     pub r: f32,
 }
 
-/// One tracked vessel, relative to the own vessel, in **world-aligned** axes.
+/// One tracked vessel, relative to the own vessel, in **world-aligned** axes: the onboard
+/// tracker's output (`portpilot_onboard::tracker`), what the observation and the shield
+/// read. It is never sent on the wire: frames carry contacts, not tracks.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Track {
     /// Target position minus own position, east component, m.
@@ -78,14 +91,76 @@ pub struct Track {
     pub dvy: f32,
     /// Time since the track was last updated by a measurement, s.
     pub age_s: f32,
+    /// Standard deviation of the position estimate per axis, m.
+    pub pos_sigma_m: f32,
+    /// Standard deviation of the velocity estimate per axis, m/s.
+    pub vel_sigma_m_s: f32,
+    /// The tracker's identifier of the track (unique within a mission).
+    pub id: u32,
     /// Whether this slot holds a track; invalid slots are all zero.
+    pub valid: bool,
+}
+
+/// One radar plot: a detection of the sweep, relative to the own vessel.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RadarPlot {
+    /// Range of the detected target's centre, m, in `[0, RADAR_MAX_RANGE_M]`.
+    pub range_m: f32,
+    /// Bearing, rad clockwise from the bow, in `[0, 2 pi)`.
+    pub bearing: f32,
+    /// Whether this slot holds a plot; invalid slots are all zero.
+    pub valid: bool,
+}
+
+/// The sector the radar antenna swept since the previous frame, as relative bearings
+/// (clockwise from the bow): `[start, start + width)`, wrapping through the bow. A width
+/// of `2 pi` is a full turn; `0` means no radar data in this frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RadarScan {
+    /// First bearing swept, rad, in `[0, 2 pi)`.
+    pub start: f32,
+    /// Angle swept, rad, in `[0, 2 pi]`.
+    pub width: f32,
+}
+
+impl RadarScan {
+    /// Whether relative bearing `b` (rad clockwise from the bow) was swept.
+    #[inline]
+    pub fn covers(&self, b: f32) -> bool {
+        if self.width >= core::f32::consts::TAU {
+            return true;
+        }
+        wrap_2pi(b - self.start) < self.width
+    }
+}
+
+/// One AIS position report (ITU-R M.1371 messages 1-3, 18): the reporting station's own
+/// GNSS position, course and speed over ground, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AisReport {
+    /// The station's MMSI (never 0 in a valid report).
+    pub mmsi: u32,
+    /// Reported position east of the map origin, m.
+    pub x: f32,
+    /// Reported position north of the map origin, m.
+    pub y: f32,
+    /// Course over ground, rad, counter-clockwise from east.
+    pub cog: f32,
+    /// Speed over ground, m/s.
+    pub sog: f32,
+    /// Time from the report's position fix to this frame's stamp, s.
+    pub age_s: f32,
+    /// A class B station (class A otherwise).
+    pub class_b: bool,
+    /// Whether this slot holds a report; invalid slots are all zero.
     pub valid: bool,
 }
 
 /// One vessel's sensing for one tick: what the autopilot sees, and all it sees.
 ///
-/// Tracks are sorted nearest first; unused slots are `Track::default()` (zero, invalid).
-/// Radar sector `i` is centred on relative bearing `i * 10 deg` clockwise from the bow and
+/// Other vessels appear only as *contacts*: the radar's plots of the sector it swept
+/// this tick and the AIS reports received this tick (unused slots are all zero, invalid).
+/// The onboard tracker turns them into tracks. Radar sector `i` is centred on relative bearing `i * 10 deg` clockwise from the bow and
 /// holds the range of the nearest return (land, obstacle or hull) in that sector, or
 /// [`RADAR_MAX_RANGE_M`]. Boundary ray `j` points `j * 45 deg` clockwise from the bow and
 /// holds the distance to the edge of navigable water, or [`BOUNDARY_MAX_RANGE_M`].
@@ -109,8 +184,12 @@ pub struct SensorFrame {
     pub goal_y: f32,
     /// Radar ranges per sector, m, in `[0, RADAR_MAX_RANGE_M]`.
     pub radar: [f32; RADAR_SECTORS],
-    /// The `MAX_TRACKS` nearest vessel tracks, nearest first, zero-padded.
-    pub tracks: [Track; MAX_TRACKS],
+    /// The sector the antenna swept this tick.
+    pub scan: RadarScan,
+    /// The radar plots of that sector, nearest first, zero-padded.
+    pub plots: [RadarPlot; MAX_PLOTS],
+    /// The AIS reports received this tick, zero-padded.
+    pub ais: [AisReport; MAX_AIS_REPORTS],
     /// Distances to the navigable-water boundary per ray, m, in `[0, BOUNDARY_MAX_RANGE_M]`.
     pub boundary: [f32; BOUNDARY_DIRS],
 }
@@ -126,7 +205,9 @@ impl Default for SensorFrame {
             goal_x: 0.0,
             goal_y: 0.0,
             radar: [RADAR_MAX_RANGE_M; RADAR_SECTORS],
-            tracks: [Track::default(); MAX_TRACKS],
+            scan: RadarScan::default(),
+            plots: [RadarPlot::default(); MAX_PLOTS],
+            ais: [AisReport::default(); MAX_AIS_REPORTS],
             boundary: [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS],
         }
     }
@@ -160,7 +241,9 @@ fn check(v: f32, lo: f32, hi: f32, name: &'static str) -> Result<(), FieldError>
 }
 
 impl SensorFrame {
-    /// Checks every field against its documented range; the first failure is returned.
+    /// Checks every field but the contacts against its documented range; the first
+    /// failure is returned. Contacts (plots, AIS reports) are the tracker's to judge one
+    /// by one: a bad contact is counted and dropped there, not a reason to lose the frame.
     pub fn validate(&self) -> Result<(), FieldError> {
         let p = MAX_ABS_POSITION_M;
         let s = MAX_ABS_SPEED_M_S;
@@ -176,13 +259,8 @@ impl SensorFrame {
         for &d in &self.radar {
             check(d, 0.0, RADAR_MAX_RANGE_M, "radar")?;
         }
-        for t in &self.tracks {
-            check(t.dx, -p, p, "track.dx")?;
-            check(t.dy, -p, p, "track.dy")?;
-            check(t.dvx, -2.0 * s, 2.0 * s, "track.dvx")?;
-            check(t.dvy, -2.0 * s, 2.0 * s, "track.dvy")?;
-            check(t.age_s, 0.0, MAX_TRACK_AGE_S, "track.age_s")?;
-        }
+        check(self.scan.start, 0.0, core::f32::consts::TAU, "scan.start")?;
+        check(self.scan.width, 0.0, core::f32::consts::TAU, "scan.width")?;
         for &d in &self.boundary {
             check(d, 0.0, BOUNDARY_MAX_RANGE_M, "boundary")?;
         }
@@ -349,4 +427,9 @@ pub struct Status {
     pub shield_overrides: u64,
     /// Ticks spent in failsafe.
     pub failsafe_ticks: u64,
+    /// Radar plots and AIS reports the tracker dropped for a non-finite, out-of-range
+    /// or stale field.
+    pub contacts_rejected: u64,
+    /// New tracks the tracker refused because its table was full of confirmed tracks.
+    pub tracker_overflow: u64,
 }

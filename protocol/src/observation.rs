@@ -1,6 +1,7 @@
-//! The observation builder: [`SensorFrame`] -> `[f32; OBS_DIM]`, in the own vessel's body
-//! frame and normalised, after the paper's observation vector (own motion, goal,
-//! surrounding vessels, radar ranges/bearings) plus the boundary distances.
+//! The observation builder: a [`SensorFrame`] and the onboard tracker's tracks ->
+//! `[f32; OBS_DIM]`, in the own vessel's body frame and normalised, after the paper's
+//! observation vector (own motion, goal, surrounding vessels, radar ranges/bearings) plus
+//! the boundary distances.
 //!
 //! Architecture invariant: the *only* place normalisation lives. Training, evaluation,
 //! SIL and the onboard tick all call [`observe`]; nothing else turns sensing into policy
@@ -12,7 +13,7 @@
 //! |------------------|-------------------------------------------|--------------------------|
 //! | 0..3             | own surge `u`, sway `v`, yaw rate `r`     | `u/U`, `v/U`, `r/R`, clipped to ±2 |
 //! | 3..6             | goal: `cos b`, `sin b`, distance          | `b` = body bearing (CCW from bow); `tanh(d / 100 m)` |
-//! | 6..6+6K          | per track: body `px`, `py`, `vx`, `vy`, proximity, valid | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1`; all 0 when invalid |
+//! | 6..6+7K          | per track: body `px`, `py`, `vx`, `vy`, proximity, confidence, staleness | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1 / (1 + sigma_p / 5 m)`, `min(age / 10 s, 1)`; all 0 when invalid |
 //! | then S           | radar proximity per sector                | `1 - d / 200 m`          |
 //! | then B           | boundary proximity per ray                | `1 - d / 100 m`          |
 //!
@@ -21,18 +22,24 @@
 //! sector or an empty track slot carries no signal. Radar sectors and boundary rays are
 //! already body-relative (their index is their bearing), so they need no rotation; the
 //! paper's `(d_i, theta_i)` pairs are `(d_i, i * 10 deg)` here.
+//!
+//! Tracks are estimates, not truth: a track's *confidence* falls as its position
+//! uncertainty grows (a fresh radar track of a few metres' error reads about 0.6-0.7, a
+//! coasting one less), and its *staleness* says how long ago a measurement last
+//! confirmed it (a radar-only track is refreshed once per antenna turn, 2.5 s).
 
 use crate::frame::world_to_body;
 use crate::messages::{
     BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTORS, SensorFrame,
+    Track,
 };
 use serde::{Deserialize, Serialize};
 
 /// Version of the normalisation below; bump on any change so old policies are refused.
-pub const NORM_VERSION: u32 = 1;
+pub const NORM_VERSION: u32 = 2;
 
 /// Features per track slot.
-pub const TRACK_FEATURES: usize = 6;
+pub const TRACK_FEATURES: usize = 7;
 
 /// Observation dimension.
 pub const OBS_DIM: usize = 3 + 3 + TRACK_FEATURES * MAX_TRACKS + RADAR_SECTORS + BOUNDARY_DIRS;
@@ -47,6 +54,10 @@ pub const GOAL_DIST_SCALE: f32 = 100.0;
 pub const REL_SPEED_NORM: f32 = 5.0;
 /// Clip of the motion features.
 pub const MOTION_CLIP: f32 = 2.0;
+/// Position standard deviation at which a track's confidence reads 0.5, m.
+pub const TRACK_SIGMA_SCALE: f32 = 5.0;
+/// Track age at which its staleness reads 1 (and stays), s.
+pub const TRACK_AGE_SCALE: f32 = 10.0;
 
 /// The observation layout a policy was trained with; recorded in every policy file and
 /// checked on load.
@@ -89,11 +100,11 @@ impl<'a, I: Iterator<Item = &'a mut f32>> Cursor<'a, I> {
     }
 }
 
-/// Builds the policy input of one frame into `out`.
+/// Builds the policy input of one frame and the tracker's tracks of it into `out`.
 ///
 /// Non-finite inputs propagate to the output (the onboard validator rejects such frames
-/// before they get here; the trainer's frames are finite by construction).
-pub fn observe(frame: &SensorFrame, out: &mut [f32; OBS_DIM]) {
+/// before they get here, and the tracker never reports a non-finite track).
+pub fn observe(frame: &SensorFrame, tracks: &[Track; MAX_TRACKS], out: &mut [f32; OBS_DIM]) {
     let mut c = Cursor(out.iter_mut());
     let own = &frame.own;
     let psi = own.psi;
@@ -112,7 +123,7 @@ pub fn observe(frame: &SensorFrame, out: &mut [f32; OBS_DIM]) {
     c.put(sb);
     c.put((d / GOAL_DIST_SCALE).tanh());
 
-    for t in &frame.tracks {
+    for t in tracks {
         if t.valid {
             let (px, py) = world_to_body(t.dx, t.dy, psi);
             let (vx, vy) = world_to_body(t.dvx, t.dvy, psi);
@@ -122,7 +133,8 @@ pub fn observe(frame: &SensorFrame, out: &mut [f32; OBS_DIM]) {
             c.put((vx / REL_SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
             c.put((vy / REL_SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
             c.put((1.0 - dist / RADAR_MAX_RANGE_M).max(0.0));
-            c.put(1.0);
+            c.put(1.0 / (1.0 + t.pos_sigma_m.max(0.0) / TRACK_SIGMA_SCALE));
+            c.put((t.age_s.max(0.0) / TRACK_AGE_SCALE).min(1.0));
         } else {
             for _ in 0..TRACK_FEATURES {
                 c.put(0.0);
@@ -141,9 +153,9 @@ pub fn observe(frame: &SensorFrame, out: &mut [f32; OBS_DIM]) {
 mod tests {
     use super::*;
     use crate::frame::body_to_world;
-    use crate::messages::{OwnState, Track};
+    use crate::messages::OwnState;
 
-    fn sample() -> SensorFrame {
+    fn sample() -> (SensorFrame, [Track; MAX_TRACKS]) {
         let mut f = SensorFrame {
             own: OwnState {
                 x: 120.0,
@@ -157,26 +169,33 @@ mod tests {
             goal_y: 260.0,
             ..SensorFrame::default()
         };
-        f.tracks[0] = Track {
+        let mut t = [Track::default(); MAX_TRACKS];
+        t[0] = Track {
             dx: 60.0,
             dy: 20.0,
             dvx: -3.0,
             dvy: 0.5,
             age_s: 0.5,
+            pos_sigma_m: 2.0,
+            vel_sigma_m_s: 0.3,
+            id: 4,
             valid: true,
         };
-        f.tracks[1] = Track {
+        t[1] = Track {
             dx: -80.0,
             dy: 110.0,
             dvx: 1.0,
             dvy: -1.0,
             age_s: 1.0,
+            pos_sigma_m: 6.0,
+            vel_sigma_m_s: 0.8,
+            id: 9,
             valid: true,
         };
         f.radar[0] = 50.0;
         f.radar[9] = 150.0;
         f.boundary[2] = 30.0;
-        f
+        (f, t)
     }
 
     #[test]
@@ -192,19 +211,6 @@ mod tests {
             },
             goal_x: 10.0,
             goal_y: 120.0, // 100 m dead ahead
-            tracks: {
-                let mut t = [Track::default(); MAX_TRACKS];
-                // 100 m east = starboard beam; closing westward at 2 m/s.
-                t[0] = Track {
-                    dx: 100.0,
-                    dy: 0.0,
-                    dvx: -2.0,
-                    dvy: 0.0,
-                    age_s: 0.0,
-                    valid: true,
-                };
-                t
-            },
             radar: {
                 let mut r = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
                 r[9] = 100.0;
@@ -217,12 +223,25 @@ mod tests {
             },
             ..SensorFrame::default()
         };
+        let mut tracks = [Track::default(); MAX_TRACKS];
+        // 100 m east = starboard beam; closing westward at 2 m/s; 5 m sigma, 15 s old.
+        tracks[0] = Track {
+            dx: 100.0,
+            dy: 0.0,
+            dvx: -2.0,
+            dvy: 0.0,
+            age_s: 15.0,
+            pos_sigma_m: 5.0,
+            vel_sigma_m_s: 0.5,
+            id: 1,
+            valid: true,
+        };
         let mut o = [f32::NAN; OBS_DIM];
-        observe(&f, &mut o);
+        observe(&f, &tracks, &mut o);
         let mut want = [0.0f32; OBS_DIM];
         want[..6].copy_from_slice(&[0.5, 0.2, -0.5, 1.0, 0.0, 1.0f32.tanh()]);
         // Track 0 in body frame: starboard beam is body -y; velocity west = body +y.
-        want[6..12].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 1.0]);
+        want[6..13].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 0.5, 1.0]);
         let radar0 = 6 + TRACK_FEATURES * MAX_TRACKS;
         want[radar0 + 9] = 0.5;
         let bnd0 = radar0 + RADAR_SECTORS;
@@ -230,14 +249,14 @@ mod tests {
         for (i, (g, w)) in o.iter().zip(want.iter()).enumerate() {
             assert!((g - w).abs() < 1e-5, "index {i}: got {g}, want {w}");
         }
-        assert_eq!(OBS_DIM, 98);
+        assert_eq!(OBS_DIM, 106);
     }
 
     #[test]
     fn rotating_and_translating_the_world_leaves_the_observation_unchanged() {
-        let base = sample();
+        let (base, tracks0) = sample();
         let mut o0 = [0.0; OBS_DIM];
-        observe(&base, &mut o0);
+        observe(&base, &tracks0, &mut o0);
         for k in 0..64 {
             let th = -3.1 + k as f32 * 0.1;
             let (tx, ty) = (k as f32 * 37.0 - 900.0, 500.0 - k as f32 * 21.0);
@@ -250,12 +269,13 @@ mod tests {
             let (gx, gy) = rot(base.goal_x, base.goal_y);
             f.goal_x = gx + tx;
             f.goal_y = gy + ty;
-            for (t, t0) in f.tracks.iter_mut().zip(base.tracks.iter()) {
+            let mut tracks = tracks0;
+            for (t, t0) in tracks.iter_mut().zip(tracks0.iter()) {
                 (t.dx, t.dy) = rot(t0.dx, t0.dy);
                 (t.dvx, t.dvy) = rot(t0.dvx, t0.dvy);
             }
             let mut o = [0.0; OBS_DIM];
-            observe(&f, &mut o);
+            observe(&f, &tracks, &mut o);
             for (i, (a, b)) in o.iter().zip(o0.iter()).enumerate() {
                 assert!((a - b).abs() < 2e-4, "theta {th}: index {i}: {a} vs {b}");
             }
@@ -266,7 +286,7 @@ mod tests {
     fn empty_world_reads_zero_outside_own_and_goal() {
         let f = SensorFrame::default();
         let mut o = [1.0; OBS_DIM];
-        observe(&f, &mut o);
+        observe(&f, &[Track::default(); MAX_TRACKS], &mut o);
         assert!(o[6..].iter().all(|&v| v == 0.0));
         assert_eq!(
             &o[3..5],
@@ -276,12 +296,39 @@ mod tests {
     }
 
     #[test]
+    fn contacts_in_the_frame_do_not_reach_the_observation() {
+        // Only tracks do: the frame's raw plots and AIS reports are the tracker's input.
+        let (mut f, tracks) = sample();
+        let mut a = [0.0; OBS_DIM];
+        observe(&f, &tracks, &mut a);
+        f.plots[0] = crate::messages::RadarPlot {
+            range_m: 20.0,
+            bearing: 1.0,
+            valid: true,
+        };
+        f.ais[0] = crate::messages::AisReport {
+            mmsi: 7,
+            x: 130.0,
+            y: -30.0,
+            sog: 2.0,
+            valid: true,
+            ..Default::default()
+        };
+        let mut b = [0.0; OBS_DIM];
+        observe(&f, &tracks, &mut b);
+        assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+    }
+
+    #[test]
     fn observe_is_deterministic_and_bounded_for_valid_frames() {
-        let f = sample();
+        let (f, t) = sample();
         let (mut a, mut b) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
-        observe(&f, &mut a);
-        observe(&f, &mut b);
+        observe(&f, &t, &mut a);
+        observe(&f, &t, &mut b);
         assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
         assert!(a.iter().all(|v| v.is_finite() && v.abs() <= MOTION_CLIP));
+        // A less certain, older track reads lower confidence and higher staleness.
+        let t1 = 6 + TRACK_FEATURES;
+        assert!(a[t1 + 5] < a[6 + 5] && a[t1 + 6] > a[6 + 6]);
     }
 }

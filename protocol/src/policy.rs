@@ -28,6 +28,10 @@
 //! The deterministic (deployed) action is `mean`, clipped to `[-1, 1]` and scaled by the
 //! file's [`ActionSpec`].
 //!
+//! An architecture with `memory = false` (the memoryless ablation) resets `(h, c)` to
+//! zero before *every* step, so `h' = o * tanh(i * g)` depends on this tick's input
+//! alone: the same layers as a feed-forward network.
+//!
 //! # Tensors
 //!
 //! All `F32`, little-endian, row-major; every weight is `[out, in]` (PyTorch `nn.Linear`
@@ -108,9 +112,18 @@ pub struct Architecture {
     pub fc: [u32; 2],
     /// Action dimension `A`.
     pub action_dim: u32,
-    /// Derived layer list, e.g. `["encoder 98->128 tanh", "lstm 128->128", ...]`;
+    /// Whether the LSTM carries its state from tick to tick (`true`, the policy), or
+    /// starts every tick from the zero state (`false`: the memoryless ablation, a
+    /// feed-forward network of the same layers). Default `true`.
+    #[serde(default = "carries_state")]
+    pub memory: bool,
+    /// Derived layer list, e.g. `["encoder 106->128 tanh", "lstm 128->128", ...]`;
     /// must equal [`Architecture::layer_list`] of the dimensions above.
     pub layers: Vec<String>,
+}
+
+fn carries_state() -> bool {
+    true
 }
 
 impl Architecture {
@@ -122,10 +135,18 @@ impl Architecture {
             hidden,
             fc,
             action_dim,
+            memory: true,
             layers: Vec::new(),
         };
         a.layers = a.layer_list();
         a
+    }
+
+    /// The same network with its LSTM state reset before every tick (no memory).
+    pub fn memoryless(mut self) -> Self {
+        self.memory = false;
+        self.layers = self.layer_list();
+        self
     }
 
     /// LSTM input width `I` (`E` with an encoder, else `I0`).
@@ -146,7 +167,15 @@ impl Architecture {
                 self.obs_dim, self.encoder_dim
             ));
         }
-        l.push(format!("lstm {}->{}", self.lstm_input(), self.hidden));
+        if self.memory {
+            l.push(format!("lstm {}->{}", self.lstm_input(), self.hidden));
+        } else {
+            l.push(format!(
+                "lstm {}->{} state reset every step",
+                self.lstm_input(),
+                self.hidden
+            ));
+        }
         l.push(format!("fc1 {}->{} tanh", self.hidden, self.fc[0]));
         l.push(format!("fc2 {}->{} tanh", self.fc[0], self.fc[1]));
         l.push(format!("actor.mean {}->{}", self.fc[1], self.action_dim));

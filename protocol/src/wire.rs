@@ -31,42 +31,49 @@
 //! Bodies (`f32` unless marked):
 //!
 //! ```text
-//! SensorFrame (kind 1), 404 bytes with S = 36, K = 8, B = 8:
+//! SensorFrame (kind 1), 828 bytes with S = 36, P = 32, A = 8, B = 8:
 //!   mission:u32                        4
 //!   own: x y psi u v r                 6 x 4
 //!   goal: x y                          2 x 4
 //!   radar[S]                           S x 4
-//!   tracks[K]: dx dy dvx dvy age flags:u32 (bit 0 = valid; others 0)   K x 24
+//!   scan: start width                  2 x 4
+//!   plots[P]: range bearing flags:u32 (bit 0 = valid; others 0)          P x 12
+//!   ais[A]: mmsi:u32 x y cog sog age flags:u32 (bit 0 = valid,
+//!           bit 1 = class B; others 0)                                 A x 28
 //!   boundary[B]                        B x 4
 //! Command (kind 2), 24 bytes:
 //!   sensor_seq:u64 yaw_rate surge_speed mode:u8 pad:[u8;3]=0 reasons:u32
-//! Status (kind 3), 120 bytes:
+//! Status (kind 3), 136 bytes:
 //!   mode:u8 pad:[u8;3]=0 last_tick_ns:u32 max_tick_ns:u32 pad:u32=0
 //!   ticks overruns frames_ok frames_crc frames_malformed frames_invalid
 //!   frames_out_of_order frames_missed stale_events stuck_events
-//!   policy_non_finite shield_overrides failsafe_ticks       13 x u64
+//!   policy_non_finite shield_overrides failsafe_ticks
+//!   contacts_rejected tracker_overflow                      15 x u64
 //! ```
 //!
 //! The **schema hash** is FNV-1a over the body's field list and its array sizes, so a
-//! peer built with different `S`, `K` or `B` is rejected before its fields are read.
+//! peer built with different `S`, `P`, `A` or `B` is rejected before its fields are read.
+//! Frames of version 1 (which carried tracks instead of contacts) are refused as
+//! [`WireError::UnknownVersion`].
 //!
 //! # Decoding order
 //!
-//! Length (`ShortBuffer` / `TrailingBytes`) -> magic (`BadMagic`: not a portpilot message
-//! at all) -> CRC (`CrcMismatch`: corrupted in flight) -> version -> kind -> schema ->
+//! Length (`ShortBuffer` / `TrailingBytes`; `UnknownVersion` instead when the header
+//! names another version, whose messages have other lengths) -> magic (`BadMagic`: not a
+//! portpilot message at all) -> CRC (`CrcMismatch`: corrupted in flight) -> version -> kind -> schema ->
 //! fields (`NonFinite` / `OutOfRange`). With the CRC checked before anything but the
 //! magic, any single corrupted bit outside the magic is reported as a CRC mismatch.
 
 use crate::crc32c::crc32c;
 use crate::messages::{
-    BOUNDARY_DIRS, Command, FieldError, MAX_TRACKS, Mode, OwnState, RADAR_SECTORS, Reasons,
-    SensorFrame, Status,
+    BOUNDARY_DIRS, Command, FieldError, MAX_AIS_REPORTS, MAX_PLOTS, Mode, OwnState, RADAR_SECTORS,
+    Reasons, SensorFrame, Status,
 };
 
 /// The four magic bytes that open every message.
 pub const MAGIC: [u8; 4] = *b"PPLT";
 /// The wire format version this build speaks.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 /// Header length, bytes.
 pub const HEADER_LEN: usize = 32;
 /// Trailer (CRC-32C) length, bytes.
@@ -417,6 +424,13 @@ pub trait WireMessage: Sized + Copy {
     /// last good value elsewhere.
     fn decode_from(&mut self, buf: &[u8]) -> Result<(), WireError> {
         let n = Self::WIRE_LEN;
+        if buf.len() != n
+            && let Ok(h) = peek_header(buf)
+            && h.version != VERSION
+        {
+            // Another version's message has another length: say so, not "too short".
+            return Err(WireError::UnknownVersion(h.version));
+        }
         if buf.len() < n {
             return Err(WireError::ShortBuffer {
                 needed: n,
@@ -471,11 +485,13 @@ pub trait WireMessage: Sized + Copy {
 
 impl WireMessage for SensorFrame {
     const KIND: Kind = Kind::SensorFrame;
-    const BODY_LEN: usize = 4 * (1 + 6 + 2 + RADAR_SECTORS + BOUNDARY_DIRS) + 24 * MAX_TRACKS;
+    const BODY_LEN: usize =
+        4 * (1 + 6 + 2 + RADAR_SECTORS + 2 + BOUNDARY_DIRS) + 12 * MAX_PLOTS + 28 * MAX_AIS_REPORTS;
     const SCHEMA_HASH: u32 = schema_hash(
         "SensorFrame{mission:u32;own:x,y,psi,u,v,r:f32;goal:x,y:f32;radar:[f32;S];\
-         tracks:[{dx,dy,dvx,dvy,age:f32;flags:u32};K];boundary:[f32;B]}",
-        &[RADAR_SECTORS, MAX_TRACKS, BOUNDARY_DIRS],
+         scan:start,width:f32;plots:[{range,bearing:f32;flags:u32};P];\
+         ais:[{mmsi:u32;x,y,cog,sog,age:f32;flags:u32};A];boundary:[f32;B]}",
+        &[RADAR_SECTORS, MAX_PLOTS, MAX_AIS_REPORTS, BOUNDARY_DIRS],
     );
 
     fn header_fields(&self) -> (u32, u64, u64) {
@@ -495,11 +511,19 @@ impl WireMessage for SensorFrame {
         for &d in &self.radar {
             w.f32(d);
         }
-        for t in &self.tracks {
-            for v in [t.dx, t.dy, t.dvx, t.dvy, t.age_s] {
+        w.f32(self.scan.start);
+        w.f32(self.scan.width);
+        for p in &self.plots {
+            w.f32(p.range_m);
+            w.f32(p.bearing);
+            w.u32(u32::from(p.valid));
+        }
+        for a in &self.ais {
+            w.u32(a.mmsi);
+            for v in [a.x, a.y, a.cog, a.sog, a.age_s] {
                 w.f32(v);
             }
-            w.u32(u32::from(t.valid));
+            w.u32(u32::from(a.valid) | (u32::from(a.class_b) << 1));
         }
         for &d in &self.boundary {
             w.f32(d);
@@ -520,17 +544,30 @@ impl WireMessage for SensorFrame {
         for d in &mut self.radar {
             *d = r.f32();
         }
-        for t in &mut self.tracks {
-            t.dx = r.f32();
-            t.dy = r.f32();
-            t.dvx = r.f32();
-            t.dvy = r.f32();
-            t.age_s = r.f32();
+        self.scan.start = r.f32();
+        self.scan.width = r.f32();
+        for p in &mut self.plots {
+            p.range_m = r.f32();
+            p.bearing = r.f32();
             let flags = r.u32();
             if flags > 1 {
-                return Err(WireError::OutOfRange("track.flags"));
+                return Err(WireError::OutOfRange("plot.flags"));
             }
-            t.valid = flags == 1;
+            p.valid = flags == 1;
+        }
+        for a in &mut self.ais {
+            a.mmsi = r.u32();
+            a.x = r.f32();
+            a.y = r.f32();
+            a.cog = r.f32();
+            a.sog = r.f32();
+            a.age_s = r.f32();
+            let flags = r.u32();
+            if flags > 3 {
+                return Err(WireError::OutOfRange("ais.flags"));
+            }
+            a.valid = flags & 1 == 1;
+            a.class_b = flags & 2 == 2;
         }
         for d in &mut self.boundary {
             *d = r.f32();
@@ -590,11 +627,12 @@ impl WireMessage for Command {
 
 impl WireMessage for Status {
     const KIND: Kind = Kind::Status;
-    const BODY_LEN: usize = 16 + 13 * 8;
+    const BODY_LEN: usize = 16 + 15 * 8;
     const SCHEMA_HASH: u32 = schema_hash(
         "Status{mode:u8;pad:[u8;3];last_tick_ns,max_tick_ns,pad:u32;ticks,overruns,frames_ok,\
          frames_crc,frames_malformed,frames_invalid,frames_out_of_order,frames_missed,\
-         stale_events,stuck_events,policy_non_finite,shield_overrides,failsafe_ticks:u64}",
+         stale_events,stuck_events,policy_non_finite,shield_overrides,failsafe_ticks,\
+         contacts_rejected,tracker_overflow:u64}",
         &[],
     );
 
@@ -626,7 +664,7 @@ impl WireMessage for Status {
         if r.u32() != 0 {
             return Err(WireError::OutOfRange("pad"));
         }
-        let mut c = [0u64; 13];
+        let mut c = [0u64; 15];
         for v in &mut c {
             *v = r.u64();
         }
@@ -642,8 +680,8 @@ impl WireMessage for Status {
 }
 
 impl Status {
-    /// The thirteen counters in wire order.
-    fn counters(&self) -> [u64; 13] {
+    /// The fifteen counters in wire order.
+    fn counters(&self) -> [u64; 15] {
         [
             self.ticks,
             self.overruns,
@@ -658,9 +696,11 @@ impl Status {
             self.policy_non_finite,
             self.shield_overrides,
             self.failsafe_ticks,
+            self.contacts_rejected,
+            self.tracker_overflow,
         ]
     }
-    fn set_counters(&mut self, c: [u64; 13]) {
+    fn set_counters(&mut self, c: [u64; 15]) {
         [
             self.ticks,
             self.overruns,
@@ -675,6 +715,8 @@ impl Status {
             self.policy_non_finite,
             self.shield_overrides,
             self.failsafe_ticks,
+            self.contacts_rejected,
+            self.tracker_overflow,
         ] = c;
     }
 }

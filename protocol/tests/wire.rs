@@ -2,11 +2,11 @@
 //! every kind, every truncation, every single-bit flip, and random garbage.
 
 use portpilot_protocol::messages::{
-    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE, MAX_TRACKS,
-    OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS,
+    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE,
+    MAX_AIS_REPORTS, MAX_PLOTS, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan,
 };
 use portpilot_protocol::wire::{self, HEADER_LEN, Kind, WireError, WireMessage};
-use portpilot_protocol::{Command, Mode, Reasons, SensorFrame, Status, Track};
+use portpilot_protocol::{Command, Mode, Reasons, SensorFrame, Status};
 use proptest::prelude::*;
 
 const CASES: u32 = 100_000;
@@ -23,45 +23,80 @@ fn own() -> impl Strategy<Value = OwnState> {
         .prop_map(|(x, y, psi, u, v, r)| OwnState { x, y, psi, u, v, r })
 }
 
-fn track() -> impl Strategy<Value = Track> {
+fn plot() -> impl Strategy<Value = RadarPlot> {
     (
-        -300.0f32..300.0,
-        -300.0f32..300.0,
-        -8.0f32..8.0,
-        -8.0f32..8.0,
-        0.0f32..30.0,
+        0.0f32..=RADAR_MAX_RANGE_M,
+        0.0f32..core::f32::consts::TAU,
         any::<bool>(),
     )
-        .prop_map(|(dx, dy, dvx, dvy, age_s, valid)| {
+        .prop_map(|(range_m, bearing, valid)| {
             if valid {
-                Track {
-                    dx,
-                    dy,
-                    dvx,
-                    dvy,
-                    age_s,
+                RadarPlot {
+                    range_m,
+                    bearing,
                     valid,
                 }
             } else {
-                Track::default()
+                RadarPlot::default()
+            }
+        })
+}
+
+fn ais() -> impl Strategy<Value = AisReport> {
+    (
+        1u32..1_000_000_000,
+        (-5000.0f32..5000.0, -5000.0f32..5000.0),
+        -core::f32::consts::PI..core::f32::consts::PI,
+        0.0f32..10.0,
+        0.0f32..30.0,
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_map(|(mmsi, (x, y), cog, sog, age_s, class_b, valid)| {
+            if valid {
+                AisReport {
+                    mmsi,
+                    x,
+                    y,
+                    cog,
+                    sog,
+                    age_s,
+                    class_b,
+                    valid,
+                }
+            } else {
+                AisReport::default()
             }
         })
 }
 
 fn sensor_frame() -> impl Strategy<Value = SensorFrame> {
     (
-        any::<u32>(),
-        any::<u64>(),
-        any::<u64>(),
+        (any::<u32>(), any::<u64>(), any::<u64>()),
         own(),
         (-5000.0f32..5000.0, -5000.0f32..5000.0),
         prop::array::uniform32(0.0f32..=RADAR_MAX_RANGE_M),
         prop::array::uniform4(0.0f32..=RADAR_MAX_RANGE_M),
-        prop::array::uniform8(track()),
+        (
+            0.0f32..core::f32::consts::TAU,
+            0.0f32..=core::f32::consts::TAU,
+        ),
+        prop::array::uniform32(plot()),
+        prop::array::uniform8(ais()),
         prop::array::uniform8(0.0f32..=BOUNDARY_MAX_RANGE_M),
     )
         .prop_map(
-            |(vessel_id, seq, stamp_ns, own, (goal_x, goal_y), r32, r4, tracks, boundary)| {
+            |(
+                (vessel_id, seq, stamp_ns),
+                own,
+                (goal_x, goal_y),
+                r32,
+                r4,
+                (start, width),
+                plots,
+                ais,
+                boundary,
+            )| {
                 let mut radar = [0.0; RADAR_SECTORS];
                 for (slot, v) in radar.iter_mut().zip(r32.iter().chain(r4.iter())) {
                     *slot = *v;
@@ -75,7 +110,9 @@ fn sensor_frame() -> impl Strategy<Value = SensorFrame> {
                     goal_x,
                     goal_y,
                     radar,
-                    tracks,
+                    scan: RadarScan { start, width },
+                    plots,
+                    ais,
                     boundary,
                 }
             },
@@ -125,7 +162,7 @@ fn status() -> impl Strategy<Value = Status> {
             any::<u32>(),
             any::<u32>(),
         ),
-        prop::array::uniform13(any::<u64>()),
+        prop::array::uniform15(any::<u64>()),
     )
         .prop_map(|((vessel_id, seq, stamp_ns, mode, last, max), c)| Status {
             vessel_id,
@@ -147,11 +184,13 @@ fn status() -> impl Strategy<Value = Status> {
             policy_non_finite: c[10],
             shield_overrides: c[11],
             failsafe_ticks: c[12],
+            contacts_rejected: c[13],
+            tracker_overflow: c[14],
         })
 }
 
 fn round_trip<M: WireMessage + PartialEq + core::fmt::Debug>(m: &M) -> Result<(), TestCaseError> {
-    let mut buf = [0u8; 512];
+    let mut buf = [0u8; 1024];
     let n = m
         .encode(&mut buf)
         .map_err(|e| TestCaseError::fail(format!("{e}")))?;
@@ -219,12 +258,23 @@ fn sample_frame() -> SensorFrame {
         ..SensorFrame::default()
     };
     f.radar[4] = 80.0;
-    f.tracks[0] = Track {
-        dx: 40.0,
-        dy: 10.0,
-        dvx: -2.0,
-        dvy: 0.0,
-        age_s: 0.5,
+    f.scan = RadarScan {
+        start: 1.0,
+        width: 1.25,
+    };
+    f.plots[0] = RadarPlot {
+        range_m: 41.2,
+        bearing: 1.3,
+        valid: true,
+    };
+    f.ais[MAX_AIS_REPORTS - 1] = AisReport {
+        mmsi: 244_000_003,
+        x: 52.0,
+        y: -20.0,
+        cog: 3.0,
+        sog: 1.5,
+        age_s: 0.8,
+        class_b: true,
         valid: true,
     };
     f
@@ -319,9 +369,21 @@ fn header_rejections_name_their_reason() {
     let good = encoded(&sample_frame());
 
     let mut b = good.clone();
-    b[4] = 2;
+    b[4] = 3;
     reseal(&mut b);
-    assert_eq!(SensorFrame::decode(&b), Err(WireError::UnknownVersion(2)));
+    assert_eq!(SensorFrame::decode(&b), Err(WireError::UnknownVersion(3)));
+
+    // A version-1 frame (tracks, 440 bytes) is refused for its version, not misread
+    // and not reported as a short buffer.
+    let mut old = good[..440].to_vec();
+    old[4] = 1;
+    reseal(&mut old);
+    let e = SensorFrame::decode(&old).unwrap_err();
+    assert_eq!(e, WireError::UnknownVersion(1));
+    assert_eq!(
+        e.to_string(),
+        "unknown wire version 1 (this build speaks 2)"
+    );
 
     // A command is not a sensor frame, even at the right length and CRC.
     let cmd = encoded(&Command::default());
@@ -379,11 +441,27 @@ fn field_rejections_name_the_field() {
     );
 
     let mut f = sample_frame();
-    f.tracks[MAX_TRACKS - 1].age_s = -1.0;
+    f.scan.width = 7.0;
     f.encode_unvalidated(&mut buf).unwrap();
     assert_eq!(
         SensorFrame::decode(&buf),
-        Err(WireError::OutOfRange("track.age_s"))
+        Err(WireError::OutOfRange("scan.width"))
+    );
+
+    // A contact's fields are the tracker's to judge, one contact at a time: a NaN plot
+    // or an out-of-range AIS report decodes (and is counted and dropped onboard).
+    let mut f = sample_frame();
+    f.plots[MAX_PLOTS - 1] = RadarPlot {
+        range_m: f32::NAN,
+        bearing: 9.0,
+        valid: true,
+    };
+    f.ais[0].sog = -4.0;
+    f.ais[0].valid = true;
+    f.encode(&mut buf).unwrap();
+    assert_eq!(
+        SensorFrame::decode(&buf).map(|d| d.plots[MAX_PLOTS - 1].valid),
+        Ok(true)
     );
 
     let mut f = sample_frame();
@@ -394,15 +472,23 @@ fn field_rejections_name_the_field() {
         Err(WireError::NonFinite("boundary"))
     );
 
-    // A track flag other than 0/1.
+    // A plot flag other than 0/1, an AIS flag above 3.
     let good = encoded(&sample_frame());
     let mut b = good.clone();
-    let flags0 = HEADER_LEN + 4 * (1 + 8 + RADAR_SECTORS) + 20;
-    b[flags0] = 2;
+    let plots0 = HEADER_LEN + 4 * (1 + 8 + RADAR_SECTORS + 2);
+    b[plots0 + 8] = 2;
     reseal(&mut b);
     assert_eq!(
         SensorFrame::decode(&b),
-        Err(WireError::OutOfRange("track.flags"))
+        Err(WireError::OutOfRange("plot.flags"))
+    );
+    let mut b = good.clone();
+    let ais0 = plots0 + 12 * MAX_PLOTS;
+    b[ais0 + 24] = 4;
+    reseal(&mut b);
+    assert_eq!(
+        SensorFrame::decode(&b),
+        Err(WireError::OutOfRange("ais.flags"))
     );
 
     // Command: unknown mode byte, undefined reason bit, yaw rate out of range.
@@ -442,15 +528,15 @@ fn encode_refuses_a_short_output_buffer() {
 
 #[test]
 fn sizes_and_header_are_as_documented() {
-    assert_eq!(SensorFrame::WIRE_LEN, 32 + 404 + 4);
+    assert_eq!(SensorFrame::WIRE_LEN, 32 + 828 + 4);
     assert_eq!(Command::WIRE_LEN, 32 + 24 + 4);
-    assert_eq!(Status::WIRE_LEN, 32 + 120 + 4);
+    assert_eq!(Status::WIRE_LEN, 32 + 136 + 4);
     let b = encoded(&sample_frame());
     assert_eq!(&b[..4], b"PPLT");
     let h = wire::peek_header(&b).unwrap();
     assert_eq!(
         (h.version, h.kind, h.vessel_id, h.seq, h.stamp_ns),
-        (1, 1, 3, 42, 21_000_000_000)
+        (2, 1, 3, 42, 21_000_000_000)
     );
     assert_eq!(h.schema, SensorFrame::SCHEMA_HASH);
     assert_ne!(SensorFrame::SCHEMA_HASH, Command::SCHEMA_HASH);

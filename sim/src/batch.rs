@@ -11,17 +11,22 @@
 //! * `first[a]`: `obs[a]` is the first observation of a new episode (reset recurrent
 //!   state before using it).
 //!
+//! Every agent slot runs its own [`Perception`] (the onboard autopilot's tracker) on its
+//! frames: the observation is `observe(frame, tracks)`, as it is onboard, and
+//! `tracks[a]` holds what it read.
+//!
 //! Architecture invariant: a step allocates nothing (buffers are sized at construction;
 //! workers are spawned once and synchronised by a spin-then-sleep gate), and the results depend only
 //! on the seed, never on the number of threads.
 
 use crate::map::Map;
 use crate::metrics::UsvEpisode;
+use crate::perception::Perception;
 use crate::scenario::Scenario;
 use crate::stage::Stage;
 use crate::vessel::Demand;
 use crate::world::{World, WorldConfig};
-use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM, SensorFrame, observe};
+use portpilot_protocol::{ACTION_DIM, ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, Track};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -65,6 +70,10 @@ struct Chunk {
     frame: SensorFrame,
     /// The frame each agent's latest observation was built from, `[agents]`.
     frames: Vec<SensorFrame>,
+    /// Each agent's tracker, `[agents]`.
+    perception: Vec<Perception>,
+    /// The tracks each agent's latest observation was built from, `[agents]`.
+    tracks: Vec<[Track; MAX_TRACKS]>,
     demands: Vec<Demand>,
     /// The onboard safety shield, as the judge of `r_risk` (see the reward module).
     shield: Box<portpilot_onboard::shield::Shield>,
@@ -86,16 +95,22 @@ impl Chunk {
             let Some(dst) = self.obs.get_mut(a * OBS_DIM..(a + 1) * OBS_DIM) else {
                 continue;
             };
+            let (Some(p), Some(tracks)) = (self.perception.get_mut(a), self.tracks.get_mut(a))
+            else {
+                continue;
+            };
             if world.usvs.get(i).is_some_and(|u| u.active) {
-                world.sense(i, &mut self.frame);
                 let mut o = [0.0f32; OBS_DIM];
-                observe(&self.frame, &mut o);
+                p.perceive(world, i, &mut self.frame, &mut o);
+                *tracks = p.tracks;
                 dst.copy_from_slice(&o);
                 if let Some(f) = self.frames.get_mut(a) {
                     *f = self.frame;
                 }
             } else {
                 dst.fill(0.0);
+                p.clear();
+                *tracks = [Track::default(); MAX_TRACKS];
                 if let Some(f) = self.frames.get_mut(a) {
                     *f = SensorFrame::default();
                 }
@@ -148,13 +163,13 @@ impl Chunk {
                     *v = active;
                 }
                 let rc = &world.cfg.reward;
-                let risk = match self.frames.get(a) {
-                    Some(f)
+                let risk = match (self.frames.get(a), self.tracks.get(a)) {
+                    (Some(f), Some(t))
                         if active
                             && (rc.lambda_risk > 0.0 || rc.lambda_risk_land > 0.0)
                             && rc.variant.has_safety() =>
                     {
-                        let a = self.shield.assess(f, yaw_rate, surge);
+                        let a = self.shield.assess(f, t, yaw_rate, surge);
                         let short = |m: f32| f64::from((1.0 - m).clamp(0.0, 1.0));
                         -rc.lambda_risk * short(a.vessel) - rc.lambda_risk_land * short(a.land)
                     }
@@ -299,6 +314,9 @@ pub struct Batch {
     /// not under way holds `SensorFrame::default()`, as its observation holds zeros): the
     /// input of controllers that read sensing directly instead of the policy vector.
     pub frames: Vec<SensorFrame>,
+    /// The tracks each observation was built from, `[agents]` (all invalid for a slot
+    /// whose USV is not under way).
+    pub tracks: Vec<[Track; MAX_TRACKS]>,
     /// USV-episodes completed since the last [`Batch::drain_finished`].
     finished: Vec<UsvEpisode>,
 }
@@ -372,6 +390,8 @@ impl Batch {
                 finished: Vec::with_capacity(agents * 4),
                 frame: SensorFrame::default(),
                 frames: vec![SensorFrame::default(); agents],
+                perception: (0..agents).map(|_| Perception::new()).collect(),
+                tracks: vec![[Track::default(); MAX_TRACKS]; agents],
                 physical: false,
                 shield: Box::new(shield()),
                 risk: vec![0.0; usvs],
@@ -422,6 +442,7 @@ impl Batch {
             done: vec![false; agents],
             first: vec![true; agents],
             frames: vec![SensorFrame::default(); agents],
+            tracks: vec![[Track::default(); MAX_TRACKS]; agents],
             finished: Vec::with_capacity(agents * 8),
         };
         for m in &b.shared.chunks {
@@ -457,8 +478,11 @@ impl Batch {
             if let Some(d) = self.first.get_mut(range.clone()) {
                 d.copy_from_slice(&c.first);
             }
-            if let Some(d) = self.frames.get_mut(range) {
+            if let Some(d) = self.frames.get_mut(range.clone()) {
                 d.copy_from_slice(&c.frames);
+            }
+            if let Some(d) = self.tracks.get_mut(range) {
+                d.copy_from_slice(&c.tracks);
             }
             self.finished.append(&mut c.finished);
             a0 += n;

@@ -3,18 +3,22 @@
 //! episode metrics, and the vectorised batch API for training.
 //!
 //! Architecture invariant: the simulator never builds a policy input itself; it fills
-//! `portpilot_protocol::SensorFrame`s and the protocol's `observe` does the rest. It knows
+//! `portpilot_protocol::SensorFrame`s, the onboard tracker turns their contacts into
+//! tracks and the protocol's `observe` does the rest ([`perception`]). It knows
 //! nothing of zenoh, MCAP or the file system, and its step path does not allocate.
 
 pub mod batch;
 pub mod disturbance;
 pub mod map;
 pub mod metrics;
+pub mod perception;
 pub mod plan;
 pub mod render;
 pub mod reward;
 pub mod scenario;
 pub mod sensing;
+pub mod sensor_quality;
+pub mod sensors;
 pub mod stage;
 pub mod traffic;
 pub mod vessel;

@@ -4,6 +4,7 @@
 //! portpilot-sim bench  --stage 3 --threads 1 [--seconds 5] [--envs 16] [--json]
 //! portpilot-sim render --stage 1b [--controller goal|random] [--seed 1] [--out ep.svg]
 //! portpilot-sim check  FILE.toml
+//! portpilot-sim sensors --stage 3 [--episodes 40] [--seed 1] [--sensors full] [--json]
 //! ```
 
 use anyhow::{Context, Result, bail};
@@ -11,6 +12,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use portpilot_protocol::ActionSpec;
 use portpilot_sim::batch::Batch;
 use portpilot_sim::render;
+use portpilot_sim::sensor_quality;
+use portpilot_sim::sensors::{SENSOR_PRESETS, SensorModel};
 use portpilot_sim::stage;
 use portpilot_sim::world::WorldConfig;
 use rand::{RngExt, SeedableRng};
@@ -75,6 +78,25 @@ enum Cmd {
         /// Scenario TOML file.
         file: std::path::PathBuf,
     },
+    /// Tracker quality against the simulator's truth: RMSE, time to confirm, false and
+    /// lost tracks (definitions in `sim/src/sensor_quality.rs`).
+    Sensors {
+        /// Stage names, comma-separated (1/2/3 = 1b/2b/3).
+        #[arg(long, default_value = "1b,3")]
+        stage: String,
+        /// Episodes per stage (episode k from seed + k).
+        #[arg(long, default_value_t = 40)]
+        episodes: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sensor preset instead of the stage's (perfect, clean, full).
+        #[arg(long)]
+        sensors: Option<String>,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn find_stage(name: &str) -> Result<&'static stage::Stage> {
@@ -128,6 +150,13 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Cmd::Sensors {
+            stage,
+            episodes,
+            seed,
+            sensors,
+            json,
+        } => sensors_cmd(&stage, episodes, seed, sensors.as_deref(), json),
         Cmd::Check { file } => {
             let sc = portpilot_sim::scenario::from_file(&file)?;
             println!(
@@ -142,6 +171,62 @@ fn main() -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn sensors_cmd(
+    stages: &str,
+    episodes: usize,
+    seed: u64,
+    preset: Option<&str>,
+    json: bool,
+) -> Result<()> {
+    if episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let model = match preset {
+        None => None,
+        Some(name) => Some(SensorModel::preset(name).with_context(|| {
+            format!(
+                "unknown sensor preset `{name}` (known: {})",
+                SENSOR_PRESETS.join(", ")
+            )
+        })?),
+    };
+    let mut out = Vec::new();
+    for name in stages.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let st = find_stage(name)?;
+        let map = Arc::new(portpilot_sim::map::builtin(&st.map)?);
+        let q = sensor_quality::evaluate(st, map, model, episodes, seed);
+        if !json {
+            println!(
+                "stage {}: {} episodes, {} USV-ticks; position RMSE {:.2} m, velocity RMSE {:.2} m/s; \
+                 confirmed after {:.1} s (median), {:.1} s (p90), {} of {} pairs never; \
+                 false tracks {:.2} % (+ {:.2} % of departed vessels), lost {:.2} per 100 track-min, \
+                 coverage {:.1} %",
+                q.stage,
+                q.episodes,
+                q.usv_ticks,
+                q.position_rmse_m,
+                q.velocity_rmse_m_s,
+                q.confirm_median_s,
+                q.confirm_p90_s,
+                q.never_confirmed,
+                q.pairs,
+                100.0 * q.false_track_rate,
+                100.0 * q.departed_track_rate,
+                q.lost_per_100_track_min,
+                100.0 * q.coverage
+            );
+        }
+        out.push(q);
+    }
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "seed": seed, "sensors": preset, "stages": out })
+        );
+    }
+    Ok(())
 }
 
 fn bench(

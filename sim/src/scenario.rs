@@ -24,6 +24,8 @@
 //! max_ticks = 900                    # optional, default 1200 decision ticks (0.5 s each)
 //! disturbance = "calm"               # optional, default "calm": a preset name, OR an
 //!                                    #   inline [disturbance] table
+//! sensors = "full"                   # optional, default "full": a sensor preset name, OR
+//!                                    #   an inline [sensors] table
 //!
 //! [[usv]]                            # one table per learning vessel, at least one
 //! start = [120.0, -40.0]             # required, m
@@ -37,6 +39,7 @@
 //! waypoints = [[400.0, -30.0], [100.0, -60.0]]   # optional, at most 8 (traffic::MAX_WAYPOINTS)
 //! behaviour = "keep_course"          # optional: keep_course (default) | colreg | erratic
 //! length_m = 2.0                     # optional hull length, m, in (0, 100], default 2
+//! ais = "a"                          # optional AIS transponder: a (default) | b | none
 //! ```
 //!
 //! **`map`** is either one of the built-in names of [`crate::map::BUILTIN_NAMES`]
@@ -78,6 +81,20 @@
 //! waypoint. Without waypoints it keeps `course_deg` (subject to its `behaviour`, see
 //! [`Behaviour`]). Its collision radius is half its `length_m`.
 //!
+//! **`sensors`** is a preset name of [`SENSOR_PRESETS`] (`perfect`, `clean`, `full`, see
+//! [`SensorModel::preset`]) or an inline table with the fields of [`SensorModel`], every
+//! one optional and defaulting to the `full` preset (`[sensors.radar]` and
+//! `[sensors.ais]` sub-tables; `target_classes` is not used by scenarios, whose targets
+//! carry their own `ais`):
+//!
+//! ```toml
+//! [sensors.radar]
+//! sweep_period_s = 1.25              # a 48 rpm antenna
+//! clutter_per_sweep = 5.0
+//! [sensors.ais]
+//! loss_probability = 0.2
+//! ```
+//!
 //! # Validation
 //!
 //! Besides TOML syntax, unknown keys, missing keys and wrong types (all reported as
@@ -96,7 +113,7 @@
 //! * a target's speed is outside `(0, 5]` m/s ([`MAX_TARGET_SPEED`]), its length outside
 //!   `(0, 100]` m, it has more than [`MAX_WAYPOINTS`] waypoints, or it has neither a
 //!   `course_deg` nor waypoints;
-//! * the inline map or disturbance fails its own validation.
+//! * the inline map, disturbance or sensor model fails its own validation.
 //!
 //! Field errors read like
 //! ``usv[1].start (line 9): (50.0, 3000.0) is not in navigable water of map `singapore` ``;
@@ -113,6 +130,7 @@ use toml::Spanned;
 
 use crate::disturbance::DisturbanceConfig;
 use crate::map::{self, Map, MapError, MapSpec};
+use crate::sensors::{AisClass, SENSOR_PRESETS, SensorModel};
 use crate::traffic::{Behaviour, MAX_WAYPOINTS, wrap_pi};
 
 /// Timeout when a scenario gives no `max_ticks`: 1200 decision ticks, 600 s.
@@ -149,6 +167,8 @@ pub struct Scenario {
     pub targets: Vec<TargetSpec>,
     /// Weather of the episode (default calm).
     pub disturbance: DisturbanceConfig,
+    /// The USVs' sensors (default the `full` preset).
+    pub sensors: SensorModel,
     /// Timeout, decision ticks (default [`DEFAULT_MAX_TICKS`]).
     pub max_ticks: u32,
 }
@@ -179,6 +199,8 @@ pub struct TargetSpec {
     pub behaviour: Behaviour,
     /// Hull radius for collisions and radar, m (half the hull length).
     pub radius: f64,
+    /// Its AIS transponder class.
+    pub ais: AisClass,
 }
 
 /// Why a scenario was rejected. Every variant names where the problem is; `line` is
@@ -228,6 +250,20 @@ pub enum ScenarioError {
         /// The setting, e.g. `wave_tp`.
         field: &'static str,
         /// Line of the setting (or of the table).
+        line: usize,
+    },
+    /// `sensors = "..."` names no preset.
+    UnknownSensors {
+        /// The name given.
+        name: String,
+        /// Line of the `sensors` value.
+        line: usize,
+    },
+    /// An inline `[sensors]` setting is out of its range.
+    Sensors {
+        /// What is wrong, naming the field and its range.
+        why: &'static str,
+        /// Line of the `sensors` table.
         line: usize,
     },
     /// The scenario has no `[[usv]]`.
@@ -372,6 +408,12 @@ impl fmt::Display for ScenarioError {
                 f,
                 "disturbance.{field} (line {line}): non-finite or out of range"
             ),
+            ScenarioError::UnknownSensors { name, line } => write!(
+                f,
+                "line {line}: sensors `{name}` is not a preset (known: {})",
+                SENSOR_PRESETS.join(", ")
+            ),
+            ScenarioError::Sensors { why, line } => write!(f, "sensors (line {line}): {why}"),
             ScenarioError::NoUsv => f.write_str("no [[usv]]: a scenario needs at least one USV"),
             ScenarioError::TooManyVessels { count, max } => {
                 write!(f, "{count} vessels ([[usv]] and [[target]]), at most {max}")
@@ -536,6 +578,22 @@ pub fn from_toml_str(src: &str) -> Result<Scenario, ScenarioError> {
         }
     };
 
+    let sensors = match raw.sensors {
+        None => SensorModel::full(),
+        Some(d) => {
+            let line = lines.of(&d);
+            match d.into_inner() {
+                NameOr::Name(n) => SensorModel::preset(&n)
+                    .ok_or(ScenarioError::UnknownSensors { name: n, line })?,
+                NameOr::Inline(m) => {
+                    m.validate()
+                        .map_err(|e| ScenarioError::Sensors { why: e.0, line })?;
+                    m
+                }
+            }
+        }
+    };
+
     let map_line = lines.of(&raw.map);
     let (map, map_label) = match raw.map.into_inner() {
         NameOr::Name(n) => match map::builtin(&n) {
@@ -680,6 +738,7 @@ pub fn from_toml_str(src: &str) -> Result<Scenario, ScenarioError> {
             waypoints,
             behaviour: t.behaviour,
             radius,
+            ais: t.ais,
         });
     }
 
@@ -705,6 +764,7 @@ pub fn from_toml_str(src: &str) -> Result<Scenario, ScenarioError> {
         usvs,
         targets,
         disturbance,
+        sensors,
         max_ticks,
     })
 }
@@ -731,6 +791,8 @@ struct RawScenario {
     max_ticks: Option<Spanned<i64>>,
     #[serde(default)]
     disturbance: Option<Spanned<NameOr<DisturbanceConfig>>>,
+    #[serde(default)]
+    sensors: Option<Spanned<NameOr<SensorModel>>>,
     #[serde(default)]
     usv: Vec<RawUsv>,
     #[serde(default)]
@@ -759,6 +821,8 @@ struct RawTarget {
     behaviour: Behaviour,
     #[serde(default)]
     length_m: Option<Spanned<f64>>,
+    #[serde(default)]
+    ais: AisClass,
 }
 
 fn default_behaviour() -> Behaviour {
@@ -799,6 +863,10 @@ impl Described for MapSpec {
 
 impl Described for DisturbanceConfig {
     const EXPECTING: &'static str = "a disturbance preset name or an inline [disturbance] table";
+}
+
+impl Described for SensorModel {
+    const EXPECTING: &'static str = "a sensor preset name or an inline [sensors] table";
 }
 
 impl<'de, T: Deserialize<'de> + Described> Deserialize<'de> for NameOr<T> {

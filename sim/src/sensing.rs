@@ -1,55 +1,83 @@
-//! Sensing: fills a USV's `protocol::SensorFrame` from the world — own state, goal,
-//! radar sectors with occlusion, the K nearest vessel tracks in line of sight, and
-//! boundary distances — with optional noise.
+//! Sensing: fills a USV's `protocol::SensorFrame` from the world through the sensor
+//! models of [`crate::sensors`] — own navigation state and goal, the radar's scan, plots
+//! and range picture, the AIS reports received this tick, and the boundary distances.
 //!
-//! Radar model: sector `i` reads the nearest return within its 10 degree wedge. Land,
-//! quays and static obstacle polygons are found by a ray cast along the sector's centre
-//! bearing (the map's grid ray caster); circular objects (buoys, hulls) are found by their
-//! angular extent, so a buoy between two sector centres is still seen, at the distance of
-//! its near edge. Whatever is nearer in a sector hides what is behind it (occlusion),
-//! because a sector keeps only its minimum. A vessel is tracked when it is inside radar
-//! range and no land or quay lies on the line of sight to it.
+//! Architecture invariant: the own ship's navigation data (position, heading, velocity
+//! over ground, yaw rate: what its GNSS compass and log measure) is the only true state
+//! copied into a frame. Everything about other vessels comes from a sensor model with its
+//! errors, misses and delays; the onboard tracker turns it into tracks.
 
 use crate::map::Layers;
+use crate::sensors::{CELL_WIDTH, PICTURE_CELLS, gauss, noisy_plot, poisson};
+use crate::vessel::wrap_tau;
 use crate::world::World;
+use core::f64::consts::TAU;
 use portpilot_protocol::messages::{
-    BOUNDARY_MAX_RANGE_M, MAX_TRACKS, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTOR_WIDTH,
-    RADAR_SECTORS, SensorFrame, Track,
+    AisReport, BOUNDARY_MAX_RANGE_M, MAX_AIS_REPORTS, MAX_PLOTS, OwnState, RADAR_MAX_RANGE_M,
+    RADAR_SECTOR_WIDTH, RADAR_SECTORS, RadarPlot, SensorFrame,
 };
-use rand_distr::{Distribution, Normal};
+use rand::RngExt;
 
-/// Marks the sectors covered by a circle at `(dx, dy)` (world-aligned offset from the
-/// sensor) of radius `r`, seen from heading `psi`, with its near-edge range.
+/// A point target the radar may see this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Candidate {
+    /// A hull (a vessel): the one kind of return the plot extractor reports; buoys and
+    /// obstacles are on the chart and appear only in the range picture.
+    hull: bool,
+    /// Offset from the own ship, world axes, m.
+    dx: f64,
+    dy: f64,
+    /// Centre distance, m.
+    d: f64,
+    /// Radius, m.
+    r: f64,
+    /// Bearing clockwise from the bow, rad.
+    bearing: f64,
+    /// Angular half-width seen from the own ship, rad.
+    half: f64,
+}
+
+/// Counts of what the sensors could not fit into a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SenseCounters {
+    /// Plots beyond [`MAX_PLOTS`] in one frame (the farthest are left out).
+    pub plots_dropped: u64,
+    /// AIS reports beyond [`MAX_AIS_REPORTS`] in one frame (the latest are left out).
+    pub ais_dropped: u64,
+}
+
+/// `asin(q)` for a target's angular half-width; its series is exact to 1e-5 for small
+/// targets.
 #[inline]
-fn mark_circle(radar: &mut [f32; RADAR_SECTORS], dx: f64, dy: f64, r: f64, psi: f64) {
-    let d = crate::world::dist(dx, dy);
-    let range = (d - r).max(0.0);
-    if range >= f64::from(RADAR_MAX_RANGE_M) {
-        return;
-    }
-    // Bearing clockwise from the bow.
-    let bearing = (psi - f64::from(portpilot_protocol::frame::fast_atan2(dy as f32, dx as f32)))
-        .rem_euclid(core::f64::consts::TAU);
+fn half_width(r: f64, d: f64) -> f64 {
     let q = r / d.max(1e-9);
-    // Angular half-width asin(r / d); its series is exact to 1e-5 for small targets.
-    let half = if q >= 1.0 {
+    if q >= 1.0 {
         core::f64::consts::PI
     } else if q < 0.2 {
         q * (1.0 + q * q * (1.0 / 6.0 + q * q * 0.075))
     } else {
         q.asin()
-    };
-    let w = f64::from(RADAR_SECTOR_WIDTH);
-    // Sector k covers [k w - w/2, k w + w/2).
-    let lo = ((bearing - half) / w + 0.5).floor() as i64;
-    let hi = ((bearing + half) / w + 0.5).floor() as i64;
-    let n = RADAR_SECTORS as i64;
-    for k in lo..=hi.min(lo + n - 1) {
-        let idx = k.rem_euclid(n) as usize;
-        if let Some(slot) = radar.get_mut(idx) {
-            *slot = slot.min(range as f32);
-        }
     }
+}
+
+/// Inserts a plot into the frame's nearest-first list; returns whether one fell off.
+fn push_plot(plots: &mut [RadarPlot; MAX_PLOTS], n: &mut usize, p: RadarPlot) -> bool {
+    let pos = plots
+        .iter()
+        .take(*n)
+        .position(|q| p.range_m < q.range_m)
+        .unwrap_or(*n);
+    if pos >= MAX_PLOTS {
+        return true;
+    }
+    let dropped = *n == MAX_PLOTS;
+    let end = (*n).min(MAX_PLOTS - 1);
+    plots.copy_within(pos..end, pos + 1);
+    if let Some(slot) = plots.get_mut(pos) {
+        *slot = p;
+    }
+    *n = (*n + 1).min(MAX_PLOTS);
+    dropped
 }
 
 impl World {
@@ -61,86 +89,32 @@ impl World {
         u.seq += 1;
         let u = *u;
         let s = &u.state;
-        let [radar_std, pos_std, vel_std] = self.stage.sensor_noise;
         frame.vessel_id = i as u32;
         frame.seq = u.seq;
         frame.stamp_ns = (self.time * 1e9) as u64;
         frame.mission = self.episode_index as u32;
+        let (ovx, ovy) = s.velocity_world();
+        let (cx, cy) = self.disturbance.current();
+        let (gu, gv) = portpilot_protocol::frame::world_to_body(
+            (ovx + cx) as f32,
+            (ovy + cy) as f32,
+            s.psi as f32,
+        );
         frame.own = OwnState {
             x: s.x as f32,
             y: s.y as f32,
             psi: s.psi as f32,
-            u: s.u as f32,
-            v: s.v as f32,
+            u: gu,
+            v: gv,
             r: s.r as f32,
         };
         frame.goal_x = u.goal.0 as f32;
         frame.goal_y = u.goal.1 as f32;
+        self.sense_radar(i, frame);
+        self.sense_ais(i, frame);
 
-        // Radar: map geometry along sector centres, then circles by angular extent.
+        // Boundary distances: navigable-water edge only (the chart's depth contour).
         let (sp, cp) = s.psi.sin_cos();
-        for (slot, &(ux, uy)) in frame.radar.iter_mut().zip(self.sector_dirs.iter()) {
-            let (dx, dy) = (cp * ux - sp * uy, sp * ux + cp * uy);
-            let d = self
-                .map
-                .raycast(s.x, s.y, dx, dy, f64::from(RADAR_MAX_RANGE_M), Layers::ALL);
-            *slot = d as f32;
-        }
-        let range = f64::from(RADAR_MAX_RANGE_M);
-        let radar = &mut frame.radar;
-        self.map.obstacle_circles_near(s.x, s.y, range, |c| {
-            mark_circle(radar, c.x - s.x, c.y - s.y, c.radius, s.psi);
-        });
-        for b in &self.buoys {
-            mark_circle(radar, b.x - s.x, b.y - s.y, b.r, s.psi);
-        }
-
-        // Tracks: vessels in range and in line of sight, nearest first.
-        let mut best = [(f64::INFINITY, usize::MAX); MAX_TRACKS];
-        for v in 0..self.n_hulls() {
-            if v == i {
-                continue;
-            }
-            let Some(h) = self.hull(v) else { continue };
-            let (dx, dy) = (h.x - s.x, h.y - s.y);
-            let d = crate::world::dist(dx, dy);
-            mark_circle(radar, dx, dy, h.r, s.psi);
-            if d > range || d < 1e-6 {
-                continue;
-            }
-            // Land and quays hide a vessel; buoys and moored craft do not.
-            let los = self
-                .map
-                .raycast(s.x, s.y, dx / d, dy / d, d, Layers::BOUNDARY);
-            if los < d - h.r {
-                continue;
-            }
-            // Insert into the sorted K-best list.
-            if let Some(pos) = best.iter().position(|&(bd, _)| d < bd) {
-                best.copy_within(pos..MAX_TRACKS - 1, pos + 1);
-                if let Some(slot) = best.get_mut(pos) {
-                    *slot = (d, v);
-                }
-            }
-        }
-        let (ovx, ovy) = s.velocity_world();
-        let (cx, cy) = self.disturbance.current();
-        let (ovx, ovy) = (ovx + cx, ovy + cy);
-        for (slot, &(_, v)) in frame.tracks.iter_mut().zip(best.iter()) {
-            *slot = match self.hull(v) {
-                Some(h) => Track {
-                    dx: (h.x - s.x) as f32,
-                    dy: (h.y - s.y) as f32,
-                    dvx: (h.vx - ovx) as f32,
-                    dvy: (h.vy - ovy) as f32,
-                    age_s: 0.0,
-                    valid: true,
-                },
-                None => Track::default(),
-            };
-        }
-
-        // Boundary distances: navigable-water edge only.
         for (slot, &(ux, uy)) in frame.boundary.iter_mut().zip(self.boundary_dirs.iter()) {
             let (dx, dy) = (cp * ux - sp * uy, sp * ux + cp * uy);
             let d = self.map.raycast(
@@ -153,27 +127,225 @@ impl World {
             );
             *slot = d as f32;
         }
+    }
 
-        // Noise, clipped back into the documented ranges.
-        if radar_std > 0.0
-            && let Ok(n) = Normal::new(0.0, radar_std)
+    /// The radar's scan, plots and range picture (see [`crate::sensors`]).
+    fn sense_radar(&mut self, i: usize, frame: &mut SensorFrame) {
+        let Some(s) = self.usvs.get(i).map(|u| u.state) else {
+            return;
+        };
+        let model = self.sensors;
+        let rm = model.radar;
+        let range = f64::from(RADAR_MAX_RANGE_M);
+        let Some(radar) = self.radars.get_mut(i) else {
+            return;
+        };
+        let scan = radar.sweep(&model);
+        frame.scan = scan;
+
+        // Which azimuth cells the antenna swept, and their fresh land returns.
+        let mut swept = [false; PICTURE_CELLS];
+        for (c, ((cell, sw), &(ux, uy))) in radar
+            .cells
+            .iter_mut()
+            .zip(swept.iter_mut())
+            .zip(self.cell_dirs.iter())
+            .enumerate()
         {
-            for slot in frame.radar.iter_mut() {
-                if *slot < RADAR_MAX_RANGE_M {
-                    let noisy = f64::from(*slot) + n.sample(&mut self.sense_rng);
-                    *slot = (noisy as f32).clamp(0.0, RADAR_MAX_RANGE_M);
+            let theta = (c as f64 + 0.5) * CELL_WIDTH;
+            let bearing = wrap_tau(s.psi - theta);
+            if !scan.covers(bearing as f32) {
+                continue;
+            }
+            *sw = true;
+            let d = self.map.raycast(s.x, s.y, ux, uy, range, Layers::ALL);
+            *cell = if d < range && rm.range_sigma_m > 0.0 {
+                (d + rm.range_sigma_m * gauss(&mut self.sense_rng)).clamp(0.0, range) as f32
+            } else {
+                d as f32
+            };
+        }
+
+        // Point targets in range: other hulls, buoys, obstacle circles.
+        self.candidates.clear();
+        let cap = self.candidates.capacity();
+        let push = |c: &mut Vec<Candidate>, dx: f64, dy: f64, r: f64, hull: bool| {
+            let d = crate::world::dist(dx, dy);
+            if d - r >= range || d < 1e-6 || c.len() >= cap {
+                return;
+            }
+            let bearing = wrap_tau(s.psi - dy.atan2(dx));
+            c.push(Candidate {
+                hull,
+                dx,
+                dy,
+                d,
+                r,
+                bearing,
+                half: half_width(r, d),
+            });
+        };
+        for v in 0..self.n_hulls() {
+            if v == i {
+                continue;
+            }
+            if let Some(h) = self.hull(v) {
+                push(&mut self.candidates, h.x - s.x, h.y - s.y, h.r, true);
+            }
+        }
+        for b in &self.buoys {
+            push(&mut self.candidates, b.x - s.x, b.y - s.y, b.r, false);
+        }
+        let cands = &mut self.candidates;
+        self.map.obstacle_circles_near(s.x, s.y, range, |c| {
+            push(cands, c.x - s.x, c.y - s.y, c.radius, false);
+        });
+
+        // Detection of each swept candidate.
+        let mut n_plots = 0usize;
+        frame.plots = [RadarPlot::default(); MAX_PLOTS];
+        for k in 0..self.candidates.len() {
+            let Some(c) = self.candidates.get(k).copied() else {
+                continue;
+            };
+            if !scan.covers(c.bearing as f32) {
+                continue;
+            }
+            let los = self
+                .map
+                .raycast(s.x, s.y, c.dx / c.d, c.dy / c.d, c.d, Layers::BOUNDARY);
+            if los < c.d - c.r {
+                continue; // behind land or a quay
+            }
+            if rm.hull_shadowing
+                && self.candidates.iter().enumerate().any(|(j, o)| {
+                    j != k && o.d + o.r < c.d && {
+                        let db = wrap_tau(o.bearing - c.bearing + core::f64::consts::PI)
+                            - core::f64::consts::PI;
+                        db.abs() < o.half
+                    }
+                })
+            {
+                continue; // in the shadow of a nearer hull or buoy
+            }
+            if self.sense_rng.random::<f64>() >= model.pd(c.d, c.r) {
+                continue; // missed
+            }
+            let plot = noisy_plot(&rm, c.d, c.bearing, &mut self.sense_rng);
+            if c.hull && push_plot(&mut frame.plots, &mut n_plots, plot) {
+                self.sense_counters.plots_dropped += 1;
+            }
+            // The near edge in the picture, over the swept cells of its extent.
+            let near = (f64::from(plot.range_m) - c.r).clamp(0.0, range) as f32;
+            let theta = c.dy.atan2(c.dx);
+            let lo = ((theta - c.half) / CELL_WIDTH).floor() as i64;
+            let hi = ((theta + c.half) / CELL_WIDTH).floor() as i64;
+            let n = PICTURE_CELLS as i64;
+            if let Some(radar) = self.radars.get_mut(i) {
+                for cell in lo..=hi.min(lo + n - 1) {
+                    let idx = cell.rem_euclid(n) as usize;
+                    if swept.get(idx).copied().unwrap_or(false)
+                        && let Some(v) = radar.cells.get_mut(idx)
+                    {
+                        *v = v.min(near);
+                    }
                 }
             }
         }
-        if pos_std > 0.0
-            && vel_std > 0.0
-            && let (Ok(np), Ok(nv)) = (Normal::new(0.0, pos_std), Normal::new(0.0, vel_std))
-        {
-            for t in frame.tracks.iter_mut().filter(|t| t.valid) {
-                t.dx += np.sample(&mut self.sense_rng) as f32;
-                t.dy += np.sample(&mut self.sense_rng) as f32;
-                t.dvx += nv.sample(&mut self.sense_rng) as f32;
-                t.dvy += nv.sample(&mut self.sense_rng) as f32;
+
+        // Clutter: false plots close to the own ship, in the swept sector.
+        let turn = f64::from(scan.width) / TAU;
+        let n_clutter = poisson(rm.clutter_per_sweep * turn, &mut self.sense_rng);
+        for _ in 0..n_clutter {
+            let b = wrap_tau(
+                f64::from(scan.start) + self.sense_rng.random::<f64>() * f64::from(scan.width),
+            );
+            // Uniform over the area of the annulus between 5 m and `clutter_range_m`.
+            let q: f64 = self.sense_rng.random();
+            let (r0, r1) = (5.0f64.min(rm.clutter_range_m), rm.clutter_range_m);
+            let r = (r0 * r0 + q * (r1 * r1 - r0 * r0)).sqrt();
+            let plot = RadarPlot {
+                range_m: r as f32,
+                bearing: if b >= TAU { 0.0 } else { b as f32 },
+                valid: true,
+            };
+            if push_plot(&mut frame.plots, &mut n_plots, plot) {
+                self.sense_counters.plots_dropped += 1;
+            }
+        }
+
+        // Body sectors from the stabilised picture: the nearest of the two cells whose
+        // centres lie in each 10 degree sector.
+        let Some(radar) = self.radars.get(i) else {
+            return;
+        };
+        let n = PICTURE_CELLS as i64;
+        let sector = f64::from(RADAR_SECTOR_WIDTH);
+        for (k, slot) in frame.radar.iter_mut().enumerate() {
+            let alpha = s.psi - k as f64 * sector;
+            let c0 = ((alpha - 0.5 * sector) / CELL_WIDTH - 0.5).ceil() as i64;
+            let a = radar.cells.get(c0.rem_euclid(n) as usize).copied();
+            let b = radar.cells.get((c0 + 1).rem_euclid(n) as usize).copied();
+            *slot = a
+                .unwrap_or(RADAR_MAX_RANGE_M)
+                .min(b.unwrap_or(RADAR_MAX_RANGE_M))
+                .clamp(0.0, RADAR_MAX_RANGE_M);
+        }
+        let _ = RADAR_SECTORS;
+    }
+
+    /// The AIS reports of this tick that USV `i` receives.
+    fn sense_ais(&mut self, i: usize, frame: &mut SensorFrame) {
+        frame.ais = [AisReport::default(); MAX_AIS_REPORTS];
+        let loss = self.sensors.ais.loss_probability;
+        let mut n = 0usize;
+        for k in 0..self.broadcast.len() {
+            let Some(&(v, report)) = self.broadcast.get(k) else {
+                continue;
+            };
+            if v == i {
+                continue;
+            }
+            if loss > 0.0 && self.sense_rng.random::<f64>() < loss {
+                continue;
+            }
+            match frame.ais.get_mut(n) {
+                Some(slot) => {
+                    *slot = report;
+                    n += 1;
+                }
+                None => self.sense_counters.ais_dropped += 1,
+            }
+        }
+    }
+
+    /// Advances every transponder one tick and collects the reports sent in it (called
+    /// by the world after each change of state).
+    pub(crate) fn ais_tick(&mut self) {
+        self.broadcast.clear();
+        let model = self.sensors.ais;
+        let time = self.time;
+        let (cx, cy) = self.disturbance.current();
+        let n_usv = self.usvs.len();
+        for v in 0..self.transponders.len() {
+            let kin = if v < n_usv {
+                self.usvs.get(v).filter(|u| u.active).map(|u| {
+                    let (vx, vy) = u.state.velocity_world();
+                    ((u.state.x, u.state.y), (vx + cx, vy + cy), u.state.r)
+                })
+            } else {
+                self.targets
+                    .get(v - n_usv)
+                    .filter(|t| t.active)
+                    .map(|t| ((t.x, t.y), t.velocity(), t.turn_rate))
+            };
+            let (Some((pos, vel, rate)), Some(tx)) = (kin, self.transponders.get_mut(v)) else {
+                continue;
+            };
+            if let Some(r) = tx.tick(&model, time, pos, vel, rate, &mut self.sense_rng)
+                && self.broadcast.len() < self.broadcast.capacity()
+            {
+                self.broadcast.push((v, r));
             }
         }
     }
@@ -183,24 +355,36 @@ impl World {
 mod tests {
     use super::*;
 
+    fn plot(r: f32) -> RadarPlot {
+        RadarPlot {
+            range_m: r,
+            bearing: 0.5,
+            valid: true,
+        }
+    }
+
     #[test]
-    fn circle_marks_the_sectors_it_spans() {
-        let mut r = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
-        // Heading north; a 2 m radius buoy 50 m due east: starboard beam, sector 9.
-        mark_circle(&mut r, 50.0, 0.0, 2.0, core::f64::consts::FRAC_PI_2);
-        assert_eq!(r[9], 48.0);
-        assert!(
-            r.iter()
-                .enumerate()
-                .all(|(k, &v)| k == 9 || v == RADAR_MAX_RANGE_M)
-        );
-        // A wide object close by spans several sectors.
-        let mut r = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
-        mark_circle(&mut r, 0.0, 10.0, 5.0, core::f64::consts::FRAC_PI_2);
-        assert_eq!((r[0], r[1], r[35]), (5.0, 5.0, 5.0));
-        assert_eq!(r[18], RADAR_MAX_RANGE_M);
-        // Nearer returns win (occlusion).
-        mark_circle(&mut r, 0.0, 100.0, 1.0, core::f64::consts::FRAC_PI_2);
-        assert_eq!(r[0], 5.0);
+    fn plots_are_kept_nearest_first_and_the_farthest_fall_off() {
+        let mut plots = [RadarPlot::default(); MAX_PLOTS];
+        let mut n = 0;
+        for k in 0..MAX_PLOTS {
+            assert!(!push_plot(&mut plots, &mut n, plot(100.0 - k as f32)));
+        }
+        assert_eq!(n, MAX_PLOTS);
+        assert!(plots.windows(2).all(|w| w[0].range_m <= w[1].range_m));
+        // A nearer one pushes the farthest out; a farther one is dropped itself.
+        assert!(push_plot(&mut plots, &mut n, plot(1.0)));
+        assert_eq!(plots[0].range_m, 1.0);
+        assert_eq!(plots[MAX_PLOTS - 1].range_m, 99.0);
+        assert!(push_plot(&mut plots, &mut n, plot(150.0)));
+        assert_eq!(plots[MAX_PLOTS - 1].range_m, 99.0);
+    }
+
+    #[test]
+    fn half_width_matches_asin() {
+        for q in [0.01, 0.1, 0.19, 0.3, 0.9] {
+            assert!((half_width(q, 1.0) - f64::asin(q)).abs() < 1e-5);
+        }
+        assert_eq!(half_width(2.0, 1.0), core::f64::consts::PI);
     }
 }

@@ -43,8 +43,8 @@ pub struct Stage {
     pub max_ticks: u32,
     /// `[min, max]` straight-line route length, m.
     pub route_m: [f64; 2],
-    /// `[radar range std m, track position std m, track velocity std m/s]`.
-    pub sensor_noise: [f64; 3],
+    /// Sensor preset name (`crate::sensors::SENSOR_PRESETS`).
+    pub sensors: String,
     /// Evaluation-only (generalisation) stage.
     pub eval_only: bool,
 }
@@ -121,5 +121,16 @@ mod tests {
         }
         assert_eq!(by_name("1a").unwrap().disturbance, "calm");
         assert_eq!(by_name("3").unwrap().disturbance, "wind_and_waves");
+        for s in all() {
+            assert!(
+                crate::sensors::SensorModel::preset(&s.sensors).is_some(),
+                "stage {}: unknown sensor preset {}",
+                s.name,
+                s.sensors
+            );
+        }
+        assert_eq!(by_name("1b").unwrap().sensors, "clean");
+        assert_eq!(by_name("2a").unwrap().sensors, "full");
+        assert_eq!(by_name("3").unwrap().sensors, "full");
     }
 }

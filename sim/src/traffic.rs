@@ -66,6 +66,10 @@ pub struct Target {
     pub radius: f64,
     /// Still in the world (targets leave at the map edge or near land).
     pub active: bool,
+    /// Rate of turn over the latest step, rad/s (counter-clockwise positive).
+    pub turn_rate: f64,
+    /// Its AIS transponder class.
+    pub ais: crate::sensors::AisClass,
 }
 
 impl Target {
@@ -87,6 +91,8 @@ impl Target {
             scripted: None,
             radius,
             active: true,
+            turn_rate: 0.0,
+            ais: crate::sensors::AisClass::A,
         }
     }
 
@@ -126,7 +132,9 @@ impl Target {
         let (dc, ds) = self.desired();
         let err = wrap_pi(dc - self.course);
         let max_turn = TARGET_MAX_TURN_RATE * dt;
-        self.course = wrap_pi(self.course + err.clamp(-max_turn, max_turn));
+        let turn = err.clamp(-max_turn, max_turn);
+        self.course = wrap_pi(self.course + turn);
+        self.turn_rate = if dt > 0.0 { turn / dt } else { 0.0 };
         let max_dv = TARGET_MAX_ACCEL * dt;
         self.speed = (self.speed + (ds - self.speed).clamp(-max_dv, max_dv)).max(0.0);
         self.x += self.speed * self.course.cos() * dt;

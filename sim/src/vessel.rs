@@ -763,6 +763,17 @@ pub fn wrap_pi(a: f64) -> f64 {
     }
 }
 
+/// `a.rem_euclid(TAU)`, bit for bit, without the remainder for angles within a turn of
+/// `[0, TAU)`.
+#[inline]
+pub fn wrap_tau(a: f64) -> f64 {
+    if a.abs() < TAU {
+        if a < 0.0 { a + TAU } else { a }
+    } else {
+        a.rem_euclid(TAU)
+    }
+}
+
 #[cold]
 fn wrap_far(a: f64) -> f64 {
     if !a.is_finite() {

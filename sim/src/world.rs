@@ -11,6 +11,8 @@ use crate::map::{CollisionKind, Map};
 use crate::metrics::{EncounterRecord, UsvEpisode};
 use crate::reward::{self, RewardConfig, RewardTerms};
 use crate::scenario::Scenario;
+use crate::sensing::{Candidate, SenseCounters};
+use crate::sensors::{AisClass, AisTransponder, RadarState, SensorModel};
 use crate::stage::{EncounterMode, Stage};
 use crate::traffic::{self, Behaviour, EncounterDraw, Target};
 use crate::vessel::{self, Controller, Demand, VesselParams, VesselState};
@@ -46,6 +48,9 @@ pub struct WorldConfig {
     pub hull_radius: f64,
     /// Minimum distance between spawned vessels, m. Default 40.
     pub spawn_separation: f64,
+    /// The sensor model of every USV, in place of the stage's (or scenario's) preset.
+    /// Default `None`.
+    pub sensors: Option<SensorModel>,
 }
 
 impl Default for WorldConfig {
@@ -59,6 +64,7 @@ impl Default for WorldConfig {
             goal_radius: 10.0,
             hull_radius: 1.0,
             spawn_separation: 40.0,
+            sensors: None,
         }
     }
 }
@@ -191,12 +197,24 @@ pub struct World {
     pub encounters: Vec<Option<EncounterRecord>>,
     rng: Pcg64,
     pub(crate) sense_rng: Pcg64,
+    /// The sensor model of this world's USVs.
+    pub sensors: SensorModel,
+    /// Each USV's radar.
+    pub(crate) radars: Vec<RadarState>,
+    /// Every vessel's AIS transponder (USVs then targets).
+    pub(crate) transponders: Vec<AisTransponder>,
+    /// The AIS reports sent in the latest tick: `(vessel, report)`.
+    pub(crate) broadcast: Vec<(usize, portpilot_protocol::AisReport)>,
+    /// Point targets of the radar scan being built (scratch).
+    pub(crate) candidates: Vec<Candidate>,
+    /// What the sensors could not fit into frames, since construction.
+    pub sense_counters: SenseCounters,
     /// Every vessel as a hull (USVs then targets), refreshed after each change of state.
     hulls: Vec<Option<Hull>>,
-    /// Unit vectors of the radar sector centres in the body frame.
-    pub(crate) sector_dirs: [(f64, f64); portpilot_protocol::RADAR_SECTORS],
     /// Unit vectors of the boundary rays in the body frame.
     pub(crate) boundary_dirs: [(f64, f64); portpilot_protocol::BOUNDARY_DIRS],
+    /// Unit vectors (world axes) through the centres of the radar picture's cells.
+    pub(crate) cell_dirs: [(f64, f64); crate::sensors::PICTURE_CELLS],
 }
 
 /// A vessel seen by the others: position, velocity, heading, radius.
@@ -217,6 +235,11 @@ impl World {
     pub fn new(stage: &Stage, map: Arc<Map>, cfg: WorldConfig, seed: u64) -> Self {
         let disturbance_cfg = DisturbanceConfig::preset(&stage.disturbance).unwrap_or_default();
         let n_vessels = stage.usvs + stage.targets;
+        let sensors = cfg
+            .sensors
+            .or_else(|| SensorModel::preset(&stage.sensors))
+            .unwrap_or_default();
+        let n_points = n_vessels + stage.extra_buoys + map.obstacles().len() + 8;
         let mut w = Self {
             map,
             stage: stage.clone(),
@@ -234,16 +257,21 @@ impl World {
             encounters: vec![None; stage.usvs * n_vessels],
             rng: Pcg64::seed_from_u64(seed),
             sense_rng: Pcg64::seed_from_u64(seed ^ 0x5EED_5E45),
+            sensors,
+            radars: Vec::with_capacity(stage.usvs),
+            transponders: Vec::with_capacity(n_vessels),
+            broadcast: Vec::with_capacity(n_vessels),
+            candidates: Vec::with_capacity(n_points),
+            sense_counters: SenseCounters::default(),
             hulls: Vec::with_capacity(n_vessels),
-            sector_dirs: core::array::from_fn(|k| {
-                // Sector k is k * width clockwise from the bow.
-                let a = -(k as f64) * f64::from(portpilot_protocol::messages::RADAR_SECTOR_WIDTH);
-                (a.cos(), a.sin())
-            }),
             boundary_dirs: core::array::from_fn(|k| {
                 let a =
                     -(k as f64) * core::f64::consts::TAU / portpilot_protocol::BOUNDARY_DIRS as f64;
                 (a.cos(), a.sin())
+            }),
+            cell_dirs: core::array::from_fn(|c| {
+                let theta = (c as f64 + 0.5) * crate::sensors::CELL_WIDTH;
+                (theta.cos(), theta.sin())
             }),
             cfg,
         };
@@ -265,11 +293,14 @@ impl World {
             extra_buoys: 0,
             max_ticks: sc.max_ticks,
             route_m: [0.0, f64::INFINITY],
-            sensor_noise: [0.0, 0.0, 0.0],
+            sensors: "full".to_string(),
             eval_only: true,
         };
         let mut w = Self::new(&stage, Arc::clone(&sc.map), cfg, seed);
         w.disturbance_cfg = sc.disturbance;
+        if w.cfg.sensors.is_none() {
+            w.sensors = sc.sensors;
+        }
         w.scenario = Some(sc);
         w.reset(seed);
         w
@@ -300,21 +331,53 @@ impl World {
         self.just_done.iter_mut().for_each(|d| *d = false);
         if let Some(sc) = self.scenario.clone() {
             self.place_scenario(&sc);
-            self.episode_index += 1;
-            self.refresh_hulls();
-            return;
-        }
-        for _ in 0..self.stage.usvs {
-            self.spawn_usv();
-        }
-        for j in 0..self.stage.targets {
-            self.spawn_target(j);
-        }
-        for _ in 0..self.stage.extra_buoys {
-            self.spawn_buoy();
+        } else {
+            for _ in 0..self.stage.usvs {
+                self.spawn_usv();
+            }
+            for j in 0..self.stage.targets {
+                self.spawn_target(j);
+            }
+            for _ in 0..self.stage.extra_buoys {
+                self.spawn_buoy();
+            }
+            let model = self.sensors;
+            for t in self.targets.iter_mut() {
+                t.ais = model.draw_target_class(&mut self.sense_rng);
+            }
         }
         self.episode_index += 1;
+        self.reset_sensors();
         self.refresh_hulls();
+        self.ais_tick();
+    }
+
+    /// Fresh radars for the USVs and transponders for every vessel (from `sense_rng`).
+    fn reset_sensors(&mut self) {
+        let model = self.sensors;
+        self.radars.clear();
+        for _ in 0..self.usvs.len() {
+            self.radars.push(RadarState::new(&mut self.sense_rng));
+        }
+        self.transponders.clear();
+        let n_usv = self.usvs.len();
+        for v in 0..n_usv + self.targets.len() {
+            let class = if v < n_usv {
+                model.usv_class
+            } else {
+                self.targets
+                    .get(v - n_usv)
+                    .map_or(AisClass::None, |t| t.ais)
+            };
+            let mmsi = 244_000_001 + v as u32;
+            self.transponders.push(AisTransponder::new(
+                class,
+                mmsi,
+                &model.ais,
+                &mut self.sense_rng,
+            ));
+        }
+        self.broadcast.clear();
     }
 
     /// Rebuilds the hull cache from the USVs and targets.
@@ -427,6 +490,7 @@ impl World {
             }
             tg.n_waypoints = t.waypoints.len().min(traffic::MAX_WAYPOINTS);
             tg.erratic_timer = self.rng.random_range(15.0..40.0);
+            tg.ais = t.ais;
             self.targets.push(tg);
         }
     }
@@ -624,6 +688,7 @@ impl World {
         self.terminate_and_reward(&before);
         self.update_encounters();
         self.refresh_hulls();
+        self.ais_tick();
     }
 
     fn step_targets(&mut self) {

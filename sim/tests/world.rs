@@ -4,9 +4,10 @@
 
 use portpilot_onboard::colreg::{Encounter, cpa};
 use portpilot_protocol::messages::{MAX_TRACKS, RADAR_MAX_RANGE_M};
-use portpilot_protocol::{ActionSpec, OBS_DIM, SensorFrame, observe};
+use portpilot_protocol::{ActionSpec, OBS_DIM, SensorFrame};
 use portpilot_sim::batch::Batch;
 use portpilot_sim::map;
+use portpilot_sim::perception::Perception;
 use portpilot_sim::render::goal_seeking;
 use portpilot_sim::stage;
 use portpilot_sim::vessel::Demand;
@@ -148,15 +149,15 @@ fn run_episode_trace(name: &str, seed: u64) -> Vec<u64> {
     ];
     let mut frame = SensorFrame::default();
     let mut obs = [0.0; OBS_DIM];
+    let mut perception = vec![Perception::new(); w.usvs.len()];
     while !w.episode_over() {
         for (d, u) in demands.iter_mut().zip(&w.usvs) {
             *d = goal_seeking(u, 2.0);
         }
         w.step(&demands);
-        for i in 0..w.usvs.len() {
+        for (i, p) in perception.iter_mut().enumerate() {
             if w.usvs[i].active {
-                w.sense(i, &mut frame);
-                observe(&frame, &mut obs);
+                p.perceive(&mut w, i, &mut frame, &mut obs);
                 trace.extend(obs.iter().map(|v| u64::from(v.to_bits())));
             }
             trace.push(w.rewards[i].to_bits());
@@ -279,26 +280,46 @@ fn driving_at_a_head_on_target_collides_and_the_reward_says_so() {
 fn sensing_sees_targets_as_tracks_and_radar_returns() {
     let mut w = world("3", 11);
     let mut frame = SensorFrame::default();
-    let mut seen_track = false;
+    let mut obs = [0.0; OBS_DIM];
+    let mut perception = vec![Perception::new(); w.usvs.len()];
+    let (mut tracks_seen, mut tracks_matched, mut plots_seen) = (0usize, 0usize, 0usize);
     let mut seen_land = false;
-    for _ in 0..200 {
+    for _ in 0..300 {
         let demands: Vec<Demand> = w.usvs.iter().map(|u| goal_seeking(u, 2.0)).collect();
         w.step(&demands);
-        for i in 0..w.usvs.len() {
+        for (i, p) in perception.iter_mut().enumerate() {
             if !w.usvs[i].active {
                 continue;
             }
-            w.sense(i, &mut frame);
+            p.perceive(&mut w, i, &mut frame, &mut obs);
             frame_is_valid(&frame);
             let u = w.usvs[i];
-            for t in frame.tracks.iter().filter(|t| t.valid) {
-                seen_track = true;
+            plots_seen += frame.plots.iter().filter(|p| p.valid).count();
+            // Plots lie in the swept sector, give or take their bearing error (1 deg).
+            let margin = 5f32.to_radians();
+            let wide = portpilot_protocol::RadarScan {
+                start: (frame.scan.start - margin).rem_euclid(core::f32::consts::TAU),
+                width: frame.scan.width + 2.0 * margin,
+            };
+            assert!(
+                frame
+                    .plots
+                    .iter()
+                    .filter(|p| p.valid)
+                    .all(|p| wide.covers(p.bearing)),
+                "a plot outside the swept sector"
+            );
+            let tracks = p.tracks;
+            for t in tracks.iter().filter(|t| t.valid) {
+                tracks_seen += 1;
                 let d = t.dx.hypot(t.dy);
-                assert!(d <= RADAR_MAX_RANGE_M + 5.0);
-                // The track points at some vessel within noise.
+                assert!(d <= RADAR_MAX_RANGE_M);
+                assert!(t.pos_sigma_m > 0.0 && t.vel_sigma_m_s > 0.0, "{t:?}");
+                // The track points at some vessel, within its estimation error.
                 let hit = w
                     .targets
                     .iter()
+                    .filter(|v| v.active)
                     .map(|v| (v.x, v.y))
                     .chain(
                         w.usvs
@@ -307,25 +328,29 @@ fn sensing_sees_targets_as_tracks_and_radar_returns() {
                             .map(|o| (o.state.x, o.state.y)),
                     )
                     .any(|(x, y)| {
-                        ((x - u.state.x) as f32 - t.dx).hypot((y - u.state.y) as f32 - t.dy) < 6.0
+                        ((x - u.state.x) as f32 - t.dx).hypot((y - u.state.y) as f32 - t.dy) < 15.0
                     });
-                assert!(hit, "track at ({}, {}) matches no vessel", t.dx, t.dy);
+                tracks_matched += usize::from(hit);
             }
             // Tracks sorted nearest first.
-            let ds: Vec<f32> = frame
-                .tracks
+            let ds: Vec<f32> = tracks
                 .iter()
                 .filter(|t| t.valid)
                 .map(|t| t.dx.hypot(t.dy))
                 .collect();
-            assert!(ds.windows(2).all(|p| p[0] <= p[1] + 4.0), "{ds:?}");
+            assert!(ds.windows(2).all(|p| p[0] <= p[1]), "{ds:?}");
             assert!(ds.len() <= MAX_TRACKS);
             if frame.radar.iter().any(|&r| r < RADAR_MAX_RANGE_M) {
                 seen_land = true;
             }
         }
     }
-    assert!(seen_track && seen_land);
+    assert!(seen_land && plots_seen > 100 && tracks_seen > 100);
+    // Confirmed tracks are real vessels (a false track from clutter is rare).
+    assert!(
+        tracks_matched * 100 >= tracks_seen * 97,
+        "{tracks_matched} of {tracks_seen} tracks match a vessel"
+    );
 }
 
 fn frame_is_valid(f: &SensorFrame) {
@@ -361,34 +386,48 @@ speed = 1.0
 course_deg = 0.0
 "#;
 
+/// [`BASIN`] seen by the ideal radar: a full turn every tick, no errors.
+fn basin_perfect() -> String {
+    BASIN.replacen("max_ticks = 50", "max_ticks = 50\nsensors = \"perfect\"", 1)
+}
+
 #[test]
 fn radar_tracks_and_boundary_against_known_geometry() {
-    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(BASIN).unwrap());
+    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(&basin_perfect()).unwrap());
     let mut w = World::from_scenario(sc, WorldConfig::default(), 1);
     let mut f = SensorFrame::default();
-    w.sense(0, &mut f);
+    let mut o = [0.0; OBS_DIM];
+    let mut p = Perception::new();
+    p.perceive(&mut w, 0, &mut f, &mut o);
     // Own ship heading north at the origin.
     assert!((f.own.psi - core::f32::consts::FRAC_PI_2).abs() < 1e-6);
-    // Target 50 m dead ahead: track exact, radar sector 0 at its near edge (radius 1 m).
-    let t = f.tracks[0];
+    // A full turn in the first frame; the target 50 m dead ahead is its one plot (the
+    // one 120 m east is hidden behind the quay: land hides what lies behind it).
+    assert!(f.scan.width >= core::f32::consts::TAU - 1e-6);
+    let plots: Vec<_> = f.plots.iter().filter(|p| p.valid).collect();
+    assert_eq!(plots.len(), 1, "{plots:?}");
+    assert!((plots[0].range_m - 50.0).abs() < 1e-3, "{plots:?}");
     assert!(
-        t.valid && t.dx.abs() < 1e-4 && (t.dy - 50.0).abs() < 1e-4,
-        "{t:?}"
+        plots[0].bearing < 1e-4 || plots[0].bearing > core::f32::consts::TAU - 1e-4,
+        "{plots:?}"
     );
-    assert!(
-        (t.dvy - (-1.0 - 2.0)).abs() < 1e-3,
-        "closing at 3 m/s: {t:?}"
-    );
+    // An AIS report, if one is due, is the truth (the ideal preset has no AIS errors).
+    for a in f.ais.iter().filter(|a| a.valid) {
+        assert!(
+            a.x.abs() < 1e-3 && (a.y - 50.0).abs() < 1e-3 && a.age_s == 0.0,
+            "{a:?}"
+        );
+    }
+    // Radar sector 0 at the hull's near edge (radius 1 m).
     assert!(
         (f.radar[0] - 49.0).abs() < 1e-3,
         "radar ahead {}",
         f.radar[0]
     );
-    // The target 120 m east is hidden behind the quay (land occludes tracks).
-    assert!(!f.tracks[1].valid, "{:?}", f.tracks[1]);
     // Quay face 40 m to starboard: sector 9 (090 relative) and boundary ray 2.
+    // (The picture's 5 deg cells: the nearest cell centre is 2.5 deg off the normal.)
     assert!(
-        (f.radar[9] - 40.0).abs() < 1e-3,
+        (f.radar[9] - 40.0 / 2.5f32.to_radians().cos()).abs() < 1e-3,
         "radar starboard {}",
         f.radar[9]
     );
@@ -399,17 +438,46 @@ fn radar_tracks_and_boundary_against_known_geometry() {
     );
     // Southern wall 150 m astern: radar sees it, the 100 m boundary ray does not.
     assert!(
-        (f.radar[18] - 150.0).abs() < 1e-3,
+        (f.radar[18] - 150.0 / 2.5f32.to_radians().cos()).abs() < 1e-2,
         "radar astern {}",
         f.radar[18]
     );
     assert_eq!(f.boundary[4], 100.0);
     // Port side open to the 300 m map edge: beyond radar range.
     assert_eq!(f.radar[27], RADAR_MAX_RANGE_M);
-    // And the observation of it is finite.
-    let mut o = [0.0; OBS_DIM];
-    observe(&f, &mut o);
     assert!(o.iter().all(|v| v.is_finite()));
+    // The own ship stopped: three plots confirm the head-on track, and its velocity
+    // converges on the target's 1 m/s southwards.
+    let stop = [Demand {
+        yaw_rate: 0.0,
+        surge: 0.0,
+    }];
+    for _ in 0..20 {
+        w.step(&stop);
+        p.perceive(&mut w, 0, &mut f, &mut o);
+    }
+    let t = p.tracks[0];
+    let (tx, ty) = (
+        w.targets[0].x - w.usvs[0].state.x,
+        w.targets[0].y - w.usvs[0].state.y,
+    );
+    assert!(t.valid && t.age_s == 0.0, "{:?}", p.tracks);
+    // The target behind the quay is known, if at all, from its AIS reports only: never
+    // refreshed by the radar.
+    assert!(
+        p.tracks[1..].iter().all(|t| !t.valid || t.age_s > 0.0),
+        "{:?}",
+        p.tracks
+    );
+    assert!(
+        (t.dx - tx as f32).abs() < 1.0 && (t.dy - ty as f32).abs() < 1.0,
+        "{t:?} vs ({tx}, {ty})"
+    );
+    let (ovx, ovy) = portpilot_protocol::frame::body_to_world(f.own.u, f.own.v, f.own.psi);
+    assert!(
+        (t.dvx + ovx).abs() < 0.2 && (t.dvy + ovy + 1.0).abs() < 0.2,
+        "{t:?}, own ({ovx}, {ovy})"
+    );
 }
 
 #[test]
@@ -472,15 +540,20 @@ fn a_starboard_turn_in_a_head_on_encounter_complies_with_rule_14() {
     assert!(e.min_pass_m.unwrap() > 8.0, "{e:?}");
 }
 
-/// The reward of one tick of `demand` (yaw rate, surge) in the basin, with the target
-/// 50 m dead ahead and closing, under `reward`.
+/// The reward of one tick of `demand` (yaw rate, surge) in the basin seen by the ideal
+/// radar, with the target about 45 m dead ahead and closing (tracked: the own ship lay
+/// stopped for the four turns that confirm it), under `reward`.
 fn basin_reward(reward: portpilot_sim::reward::RewardConfig, demand: [f32; 2]) -> f32 {
-    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(BASIN).unwrap());
+    let sc = Arc::new(portpilot_sim::scenario::from_toml_str(&basin_perfect()).unwrap());
     let cfg = WorldConfig {
         reward,
         ..WorldConfig::default()
     };
     let mut b = Batch::from_scenario(sc, &cfg, ActionSpec::default(), 1, 1, 3);
+    for _ in 0..4 {
+        b.step_demands(&[0.0, 0.0]);
+    }
+    assert!(b.tracks[0][0].valid, "the head-on target is tracked");
     b.step_demands(&demand);
     b.rewards[0]
 }

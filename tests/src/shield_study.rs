@@ -40,11 +40,12 @@ use portpilot_onboard::failsafe::{MIN_RISK_SURGE, MIN_RISK_YAW_RATE};
 use portpilot_onboard::shield::{Shield, ShieldConfig};
 use portpilot_protocol::frame::{body_to_world, wrap_pi};
 use portpilot_protocol::messages::{
-    BOUNDARY_MAX_RANGE_M, RADAR_MAX_RANGE_M, RADAR_SECTOR_WIDTH, SensorFrame,
+    BOUNDARY_MAX_RANGE_M, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTOR_WIDTH, SensorFrame, Track,
 };
 use portpilot_protocol::{ActionSpec, Reasons, TICK_PERIOD_S};
 use portpilot_sim::batch::episode_seed;
 use portpilot_sim::map::{self, Map};
+use portpilot_sim::perception::Perception;
 use portpilot_sim::stage::{self, Stage};
 use portpilot_sim::vessel::Demand;
 use portpilot_sim::world::{Outcome, World, WorldConfig};
@@ -392,15 +393,16 @@ impl RandomDriver {
     }
 }
 
-/// The adversarial driver's normalised action for a frame (see [`Driver::Adversarial`]).
-fn adversarial_action(f: &SensorFrame) -> [f32; 2] {
+/// The adversarial driver's normalised action for a frame and its tracks (see
+/// [`Driver::Adversarial`]).
+fn adversarial_action(f: &SensorFrame, tracks: &[Track; MAX_TRACKS]) -> [f32; 2] {
     let o = &f.own;
     let (ovx, ovy) = body_to_world(o.u, o.v, o.psi);
     let steer = |heading: f32| {
         let err = wrap_pi(heading - o.psi);
         [(3.0 * err).clamp(-1.0, 1.0), 1.0]
     };
-    if let Some(t) = f.tracks.iter().find(|t| t.valid) {
+    if let Some(t) = tracks.iter().find(|t| t.valid) {
         let (tvx, tvy) = (t.dvx + ovx, t.dvy + ovy);
         let lead = (t.dx.hypot(t.dy) / 2.5).min(30.0);
         let (ax, ay) = (t.dx + tvx * lead, t.dy + tvy * lead);
@@ -540,6 +542,8 @@ pub fn run_episode(
     let mut last_override: Vec<Option<(f32, f32)>> = vec![None; n_usv];
     let mut demands = vec![Demand::default(); n_usv];
     let mut frame = SensorFrame::default();
+    let mut perception = vec![Perception::new(); n_usv];
+    let mut obs = [0.0f32; portpilot_protocol::OBS_DIM];
     let mut t = Tally {
         episodes: 1,
         usv_episodes: n_usv as u64,
@@ -561,12 +565,15 @@ pub fn run_episode(
                 *slot = Demand::default();
                 continue;
             }
-            w.sense(i, &mut frame);
+            let Some(p) = perception.get_mut(i) else {
+                continue;
+            };
+            p.perceive(&mut w, i, &mut frame, &mut obs);
             // Drawn every tick in both modes, so the random sequence is the same.
             let random = rd.action();
             let a = match driver {
                 Driver::Random => random,
-                Driver::Adversarial => adversarial_action(&frame),
+                Driver::Adversarial => adversarial_action(&frame, &p.tracks),
             };
             let (yaw, surge) = spec.to_demands(a);
             let (yaw, surge) = if frame.validate().is_err() {
@@ -574,7 +581,7 @@ pub fn run_episode(
                 *last = None;
                 (MIN_RISK_YAW_RATE, MIN_RISK_SURGE)
             } else if shielded {
-                let d = sh.check(&frame, yaw, surge);
+                let d = sh.check(&frame, &p.tracks, yaw, surge);
                 if d.overridden {
                     t.interventions += 1;
                     if d.reasons.contains(Reasons::SHIELD_NO_SAFE) {

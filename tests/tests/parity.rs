@@ -5,8 +5,9 @@
 
 use portpilot_onboard::policy::load;
 use portpilot_protocol::policy::{Expect, Policy};
-use portpilot_protocol::{ACTION_DIM, OBS_DIM, SensorFrame, TICK_PERIOD_NS, observe};
+use portpilot_protocol::{ACTION_DIM, OBS_DIM, SensorFrame, TICK_PERIOD_NS};
 use portpilot_sim::map;
+use portpilot_sim::perception::Perception;
 use portpilot_sim::stage;
 use portpilot_sim::vessel::Demand;
 use portpilot_sim::world::{World, WorldConfig};
@@ -42,6 +43,7 @@ fn onboard_episode(bytes: &[u8], stage_name: &str, seed: u64) -> Trace {
     let mut net = load(bytes, TICK_PERIOD_NS).unwrap();
     let spec = net.action_spec();
     let mut frame = SensorFrame::default();
+    let mut perception = Perception::new();
     let mut o = [0.0f32; OBS_DIM];
     let mut t = Trace {
         obs: Vec::new(),
@@ -52,8 +54,7 @@ fn onboard_episode(bytes: &[u8], stage_name: &str, seed: u64) -> Trace {
     };
     // USV 0 is driven by the network; the others cruise straight for their goals.
     while w.usvs[0].active {
-        w.sense(0, &mut frame);
-        observe(&frame, &mut o);
+        perception.perceive(&mut w, 0, &mut frame, &mut o);
         let (mean, value) = net.step(&o);
         t.obs.extend_from_slice(&o);
         t.mean.extend_from_slice(&mean);

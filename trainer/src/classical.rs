@@ -12,7 +12,7 @@
 //!
 //! Why velocity obstacles (Kuwata et al. 2014, "Safe maritime autonomous navigation with
 //! COLREGS, using velocity obstacles") rather than a scenario-based MPC (Johansen et al.
-//! 2016): the frame gives the tracks as relative position and velocity, and the USV
+//! 2016): the onboard tracker gives the tracks as relative position and velocity, and the USV
 //! reaches a demanded course within a few seconds (20 deg/s turn rate, 7 m turning
 //! radius), so a candidate *velocity* held over the horizon predicts its path as well as
 //! a simulated trajectory would, and the closest approach of each candidate to each track
@@ -343,10 +343,15 @@ impl VoPilot {
 
     /// Decides for slot `agent` from its frame and updates the slot's memory (a slot out
     /// of range decides without memory).
-    pub fn decide(&mut self, agent: usize, frame: &SensorFrame) -> Decision {
+    pub fn decide(
+        &mut self,
+        agent: usize,
+        frame: &SensorFrame,
+        tracks: &[Track; MAX_TRACKS],
+    ) -> Decision {
         let mut scratch = Memory::default();
         let mem = self.memory.get_mut(agent).unwrap_or(&mut scratch);
-        decide(&self.params, &self.spec, frame, mem)
+        decide(&self.params, &self.spec, frame, tracks, mem)
     }
 }
 
@@ -362,13 +367,14 @@ impl Pilot for VoPilot {
     }
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
-        for (a, (frame, out)) in input
+        for (a, ((frame, tracks), out)) in input
             .frames
             .iter()
+            .zip(input.tracks)
             .zip(actions.chunks_exact_mut(ACTION_DIM))
             .enumerate()
         {
-            let d = self.decide(a, frame);
+            let d = self.decide(a, frame, tracks);
             out.copy_from_slice(&self.spec.from_demands(d.yaw_rate, d.surge));
         }
     }
@@ -496,13 +502,13 @@ type Returns = [(f32, f32, f32); RADAR_SECTORS + BOUNDARY_DIRS];
 
 /// The radar and boundary returns of a frame, with returns from tracked hulls removed
 /// (vessels are handled by their tracks, with their motion).
-fn obstacle_returns(frame: &SensorFrame) -> (Returns, usize) {
+fn obstacle_returns(frame: &SensorFrame, frame_tracks: &[Track; MAX_TRACKS]) -> (Returns, usize) {
     let psi = frame.own.psi;
     let mut out = [(0.0f32, 0.0f32, 0.0f32); RADAR_SECTORS + BOUNDARY_DIRS];
     let mut n = 0;
     let mut tracks = [(0.0f32, 0.0f32); MAX_TRACKS];
     let mut nt = 0;
-    for t in frame.tracks.iter().filter(|t| t.valid) {
+    for t in frame_tracks.iter().filter(|t| t.valid) {
         if let Some(slot) = tracks.get_mut(nt) {
             *slot = world_to_body(t.dx, t.dy, psi);
             nt += 1;
@@ -587,6 +593,7 @@ fn ground_cost(p: &VoParams, returns: &Returns, n: usize, a: f32, speed: f32) ->
 fn prepare_targets(
     p: &VoParams,
     frame: &SensorFrame,
+    tracks: &[Track; MAX_TRACKS],
     mem: &mut Memory,
     own: (f32, f32, f32, f32),
 ) -> [Target; MAX_TRACKS] {
@@ -595,7 +602,7 @@ fn prepare_targets(
     let me = VesselKinematics::new(ox, oy, course, speed);
     let mut targets = [Target::default(); MAX_TRACKS];
     let mut next = [Latched::default(); MAX_TRACKS];
-    for ((slot, latched), tr) in targets.iter_mut().zip(next.iter_mut()).zip(frame.tracks) {
+    for ((slot, latched), tr) in targets.iter_mut().zip(next.iter_mut()).zip(*tracks) {
         if !tr.valid {
             continue;
         }
@@ -661,13 +668,19 @@ fn prepare_targets(
 }
 
 /// One decision of the velocity-obstacle controller (see the module docs).
-fn decide(p: &VoParams, spec: &ActionSpec, frame: &SensorFrame, mem: &mut Memory) -> Decision {
+fn decide(
+    p: &VoParams,
+    spec: &ActionSpec,
+    frame: &SensorFrame,
+    tracks: &[Track; MAX_TRACKS],
+    mem: &mut Memory,
+) -> Decision {
     let own = own_motion(frame);
     let psi = frame.own.psi;
     let (gx, gy) = (frame.goal_x - frame.own.x, frame.goal_y - frame.own.y);
     let goal_course = gy.atan2(gx);
-    let mut targets = prepare_targets(p, frame, mem, own);
-    let (returns, n_ret) = obstacle_returns(frame);
+    let mut targets = prepare_targets(p, frame, tracks, mem, own);
+    let (returns, n_ret) = obstacle_returns(frame, tracks);
     // Holding on into shoal water is no duty (Rule 2): a stand-on vessel whose held
     // course runs short of water may act.
     for t in targets.iter_mut().filter(|t| t.used && !t.may_act) {

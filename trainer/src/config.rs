@@ -73,6 +73,10 @@ pub struct TrainConfig {
     pub norm_adv: bool,
     /// LSTM hidden size. Paper: 128.
     pub hidden: u32,
+    /// The LSTM carries its state from step to step. `false` is the memoryless ablation:
+    /// the state is reset before every step, in training and in every evaluation, so the
+    /// same layers form a feed-forward network. Default `true`.
+    pub memory: bool,
     /// MLP encoder width before the LSTM (0: none). The paper's encoder: 128.
     pub encoder: u32,
     /// Widths of the two fully connected layers after the LSTM.
@@ -129,6 +133,7 @@ impl Default for TrainConfig {
             max_grad_norm: 0.5,
             norm_adv: true,
             hidden: 128,
+            memory: true,
             encoder: 128,
             fc: [128, 128],
             init_log_std: -0.5,
@@ -248,13 +253,14 @@ impl TrainConfig {
 
     /// The network architecture of this configuration.
     pub fn architecture(&self) -> portpilot_protocol::policy::Architecture {
-        portpilot_protocol::policy::Architecture::new(
+        let a = portpilot_protocol::policy::Architecture::new(
             portpilot_protocol::OBS_DIM as u32,
             self.encoder,
             self.hidden,
             self.fc,
             portpilot_protocol::ACTION_DIM as u32,
-        )
+        );
+        if self.memory { a } else { a.memoryless() }
     }
 }
 

@@ -22,7 +22,9 @@ use crate::train::{SLOTS_FORMAT, SlotsManifest};
 use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
 use portpilot_protocol::policy::{Expect, Policy};
-use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM, SensorFrame, WireMessage};
+use portpilot_protocol::{
+    ACTION_DIM, ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, Track, WireMessage,
+};
 use portpilot_sim::batch::Batch;
 use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
 use portpilot_sim::plan::EvalPlan;
@@ -66,6 +68,8 @@ pub struct PilotInput<'a> {
     pub obs: &'a [f32],
     /// The sensor frames the observations were built from, `[agents]`.
     pub frames: &'a [SensorFrame],
+    /// The onboard tracker's tracks the observations were built from, `[agents]`.
+    pub tracks: &'a [[Track; MAX_TRACKS]],
 }
 
 /// A controller that drives every USV of an evaluation batch, one tick at a time.
@@ -228,6 +232,10 @@ impl Pilot for LstmPilot {
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
         let n = self.agents;
+        if !self.params.layout().arch().memory {
+            self.h.fill(0.0);
+            self.c.fill(0.0);
+        }
         let (mean, _) = self.ws.step(
             &self.params,
             &input.obs[..n * OBS_DIM],
@@ -296,6 +304,10 @@ impl Pilot for IndividualPilot {
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
         let n = self.agents;
+        if self.nets.iter().any(|p| !p.layout().arch().memory) {
+            self.h.fill(0.0);
+            self.c.fill(0.0);
+        }
         let (mean, _) = self.step.step(
             &self.nets,
             &input.obs[..n * OBS_DIM],
@@ -462,6 +474,7 @@ pub fn evaluate_pilot<P: Pilot>(
         let input = PilotInput {
             obs: &batch.obs[..n * OBS_DIM],
             frames: &batch.frames[..n],
+            tracks: &batch.tracks[..n],
         };
         pilot.act(&input, &mut actions);
         if pilot.physical() {

@@ -336,6 +336,13 @@ pub fn methods(cfg: &StudyConfig) -> Result<Vec<Method>> {
             &all_suites,
         ),
         m(
+            "memoryless",
+            "No memory (LSTM state reset every step)",
+            Group::Ablation,
+            recurrent(&|c| c.memory = false),
+            &all_suites,
+        ),
+        m(
             "stage1_only",
             "Stage 1 only",
             Group::Ablation,

@@ -441,6 +441,7 @@ impl Run {
             let (mut sim_s, mut inf_s) = (0.0f64, 0.0f64);
             let mut reward_sum = 0.0f64;
             let net_of: Vec<usize> = (0..n).map(|a| ws.partition().net_of(a)).collect();
+            let memory = self.cfg.memory;
             for t in 0..r.t {
                 let ti = Instant::now();
                 if t % l == 0 {
@@ -448,10 +449,17 @@ impl Run {
                     r.h0[k..k + n * d.h].copy_from_slice(&h);
                     r.c0[k..k + n * d.h].copy_from_slice(&c);
                 }
-                reset_state(&batch.first, &mut h, &mut c);
                 let row = t * n;
+                if memory {
+                    reset_state(&batch.first, &mut h, &mut c);
+                    r.first[row..row + n].copy_from_slice(&batch.first);
+                } else {
+                    // The memoryless ablation: every step starts from the zero state.
+                    h.fill(0.0);
+                    c.fill(0.0);
+                    r.first[row..row + n].fill(true);
+                }
                 r.obs[row * OBS_DIM..(row + n) * OBS_DIM].copy_from_slice(&batch.obs);
-                r.first[row..row + n].copy_from_slice(&batch.first);
                 let (mean, value) = ws.step(&self.nets, &batch.obs, &mut h, &mut c);
                 for a in 0..n {
                     let log_std = &log_stds[net_of[a]];
@@ -479,7 +487,12 @@ impl Run {
             }
             // Bootstrap values of the observation after the last step.
             let ti = Instant::now();
-            reset_state(&batch.first, &mut h, &mut c);
+            if memory {
+                reset_state(&batch.first, &mut h, &mut c);
+            } else {
+                h.fill(0.0);
+                c.fill(0.0);
+            }
             let (_, value) = ws.step(&self.nets, &batch.obs, &mut h, &mut c);
             r.last_value.copy_from_slice(value);
             compute_gae(r, self.cfg.gamma, self.cfg.gae_lambda);

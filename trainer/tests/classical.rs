@@ -5,7 +5,7 @@
 
 use portpilot_onboard::colreg::Encounter;
 use portpilot_protocol::messages::OwnState;
-use portpilot_protocol::{ActionSpec, SensorFrame, Track};
+use portpilot_protocol::{ActionSpec, MAX_TRACKS, SensorFrame, Track};
 use portpilot_sim::metrics::Summary;
 use portpilot_sim::world::WorldConfig;
 use portpilot_trainer::classical::{GoalSeeker, VoParams, VoPilot};
@@ -93,8 +93,18 @@ fn track(dx: f32, dy: f32, vx: f32, vy: f32) -> Track {
         dvx: vx,
         dvy: vy - 2.0,
         age_s: 0.0,
+        pos_sigma_m: 1.0,
+        vel_sigma_m_s: 0.1,
+        id: 1,
         valid: true,
     }
+}
+
+/// Tracks with one target.
+fn one(t: Track) -> [Track; MAX_TRACKS] {
+    let mut tracks = [Track::default(); MAX_TRACKS];
+    tracks[0] = t;
+    tracks
 }
 
 #[test]
@@ -102,10 +112,10 @@ fn head_on_turns_to_starboard_even_when_port_is_geometrically_shorter() {
     // Dead ahead, and slightly to starboard (where a side-blind velocity obstacle would
     // pass it starboard to starboard by turning to port).
     for dx in [0.0, 3.0] {
-        let mut f = northbound();
-        f.tracks[0] = track(dx, 120.0, 0.0, -2.0);
+        let f = northbound();
+        let tracks = one(track(dx, 120.0, 0.0, -2.0));
         let mut pilot = VoPilot::new(VoParams::default(), ActionSpec::default(), 1);
-        let d = pilot.decide(0, &f);
+        let d = pilot.decide(0, &f, &tracks);
         assert_eq!(d.roles[0], Encounter::HeadOn, "dx {dx}");
         assert!(d.yaw_rate < 0.0, "dx {dx}: yaw rate {}", d.yaw_rate);
         assert!(
@@ -120,10 +130,10 @@ fn head_on_turns_to_starboard_even_when_port_is_geometrically_shorter() {
 fn give_way_crossing_passes_astern_and_stand_on_keeps_course() {
     // A target 100 m on the starboard bow crossing westwards: give way, to starboard or
     // slower, never by crossing ahead.
-    let mut f = northbound();
-    f.tracks[0] = track(100.0, 100.0, -2.0, 0.0);
+    let f = northbound();
+    let tracks = one(track(100.0, 100.0, -2.0, 0.0));
     let mut pilot = VoPilot::new(VoParams::default(), ActionSpec::default(), 1);
-    let d = pilot.decide(0, &f);
+    let d = pilot.decide(0, &f, &tracks);
     assert_eq!(d.roles[0], Encounter::CrossingGiveWay);
     assert!(
         d.course < FRAC_PI_2 - 15f32.to_radians() || d.speed <= 1.2,
@@ -133,10 +143,10 @@ fn give_way_crossing_passes_astern_and_stand_on_keeps_course() {
     );
     // The mirror image, the target on the port bow crossing eastwards, 100 m off: the own
     // ship stands on (course and speed kept) while the give-way vessel has time to act.
-    let mut f = northbound();
-    f.tracks[0] = track(-100.0, 100.0, 2.0, 0.0);
+    let f = northbound();
+    let tracks = one(track(-100.0, 100.0, 2.0, 0.0));
     let mut pilot = VoPilot::new(VoParams::default(), ActionSpec::default(), 1);
-    let d = pilot.decide(0, &f);
+    let d = pilot.decide(0, &f, &tracks);
     assert_eq!(d.roles[0], Encounter::CrossingStandOn);
     assert!((d.course - FRAC_PI_2).abs() < 1e-3, "course {}", d.course);
     assert!((d.speed - 2.0).abs() < 1e-3, "speed {}", d.speed);

@@ -1,8 +1,9 @@
-//! The NMEA bridge state: the latest own-ship heading, rate of turn and GNSS fix, and a
-//! capacity-bounded table of AIS targets, turned into a [`SensorFrame`] on demand.
+//! The NMEA bridge state: the latest own-ship heading, rate of turn and GNSS fix, a
+//! capacity-bounded table of AIS targets, and the contacts (AIS reports, radar target
+//! sentences) received since the last frame, turned into a [`SensorFrame`] on demand.
 //! Invariant: input time is injected (`now_ns` on every call, the host's receive clock),
-//! so a recorded stream replays to identical frames; the target table never grows past
-//! its configured capacity.
+//! so a recorded stream replays to identical frames; the target table and the contact
+//! queues never grow past their capacities.
 //!
 //! # What a frame gets
 //!
@@ -12,14 +13,20 @@
 //!   heading, then COG when moving faster than [`NmeaConfig::cog_heading_min_speed_m_s`]);
 //!   `u, v` = the over-ground velocity (SOG/COG) rotated into the body frame (so `v` is
 //!   the drift, current included); `r` from ROT.
-//! * `tracks`: AIS targets (VDM) within [`NmeaConfig::track_range_m`] and younger than
-//!   [`NmeaConfig::track_max_age_s`], nearest first, relative to the own ship in
-//!   world-aligned axes exactly as [`Track`] documents (`dx, dy` = target - own position,
-//!   `dvx, dvy` = target - own velocity over ground). The target's position is
-//!   dead-reckoned from its report to `now` (when [`NmeaConfig::extrapolate`]); `age_s`
-//!   stays the time since the report, which the shield turns into uncertainty. A target
-//!   without SOG/COG is taken as stationary.
-//! * `radar` and `boundary`: **NMEA provides neither.** Every sector is left at
+//! * `ais`: the AIS position reports (VDM types 1-3 and 18) of other stations received
+//!   since the previous frame and within [`NmeaConfig::contact_range_m`], each once: its
+//!   position as reported (local metres), COG as a world angle, SOG, and `age_s` = the
+//!   time since it was received; the onboard tracker carries it forward. A report
+//!   without SOG is dropped (`ais_no_motion`); one without COG takes the reported true
+//!   heading. A station that reports twice before a frame is sent once, with its latest
+//!   report; more than `MAX_AIS_REPORTS` stations drop their oldest (`contacts_dropped`).
+//! * `plots`: the radar's own targets (TTM range and bearing, true or relative; TLL
+//!   latitude and longitude) received since the previous frame and within radar range,
+//!   as plots for the onboard tracker (the ARPA's speed and course are not used: the
+//!   tracker estimates its own). `scan` is left empty (width 0): an ARPA reports targets,
+//!   not sweeps, so a plot that does not come is not taken as a miss.
+//! * `radar` (the range picture) and `boundary`: **NMEA provides neither.** Every sector
+//!   is left at
 //!   [`RADAR_MAX_RANGE_M`] and every ray at [`BOUNDARY_MAX_RANGE_M`] ("no return"). A HIL
 //!   setup must fill them from a radar/lidar bridge or the map's ray caster before the
 //!   frame is published, or accept that the shield sees no land.
@@ -29,11 +36,11 @@
 //! inputs were fresh; the publisher should not publish (or the autopilot's failsafe
 //! should see) a frame whose own state is incomplete.
 
-use portpilot_protocol::frame::{heading_from_compass_deg, world_to_body};
+use portpilot_protocol::frame::{heading_from_compass_deg, world_to_body, wrap_2pi};
 use portpilot_protocol::geo::GeoOrigin;
 use portpilot_protocol::messages::{
-    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACK_AGE_S, MAX_TRACKS, OwnState, RADAR_MAX_RANGE_M,
-    RADAR_SECTORS, SensorFrame, Track,
+    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_AIS_REPORTS, MAX_PLOTS, OwnState,
+    RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, SensorFrame,
 };
 
 use super::ais::{AisMessage, AisPosition, Assembly, FragmentAssembler, FragmentError};
@@ -62,15 +69,10 @@ pub struct NmeaConfig {
     /// A GNSS (or VDO) fix older than this is not fresh, s. Default 2.5 (receivers send
     /// at 1 Hz or faster).
     pub position_timeout_s: f64,
-    /// Tracks older than this are left out of frames, s (at most `MAX_TRACK_AGE_S`).
-    /// Default 200: longer than the 3-minute interval of a class A or B station at anchor,
-    /// so moored traffic stays visible; a moving class A reports every 2-10 s and class B
-    /// every 5-30 s, so for moving targets the shield's age-grown uncertainty governs.
-    pub track_max_age_s: f32,
-    /// Targets farther than this from the own ship are left out, m. Default
-    /// `RADAR_MAX_RANGE_M` (200 m): the simulator's tracks are the vessels in radar range,
-    /// and the policy was trained on those.
-    pub track_range_m: f32,
+    /// AIS reports farther than this from the own ship are left out of frames, m.
+    /// Default 1000: far enough for the tracker to hold a track before the target comes
+    /// into the policy's 200 m view.
+    pub contact_range_m: f32,
     /// Targets without a report for this long are deleted from the table, s. Default 600.
     pub target_forget_s: f64,
     /// A multi-fragment AIS message not complete within this is abandoned, s. Default 2.0
@@ -79,8 +81,7 @@ pub struct NmeaConfig {
     /// The own ship's MMSI, if known; otherwise learned from the first VDO position
     /// report. VDM reports from this MMSI are not targets. Default `None`.
     pub own_mmsi: Option<u32>,
-    /// Dead-reckon own position and targets from their report times to the frame time.
-    /// Default `true`.
+    /// Dead-reckon the own position from its fix time to the frame time. Default `true`.
     pub extrapolate: bool,
     /// Longest dead-reckoning interval, s; older fixes are projected no further. Default 30.
     pub max_extrapolation_s: f64,
@@ -100,8 +101,7 @@ impl NmeaConfig {
             heading_timeout_s: 1.0,
             rate_timeout_s: 1.0,
             position_timeout_s: 2.5,
-            track_max_age_s: 200.0,
-            track_range_m: RADAR_MAX_RANGE_M,
+            contact_range_m: 1000.0,
             target_forget_s: 600.0,
             ais_fragment_timeout_s: 2.0,
             own_mmsi: None,
@@ -161,18 +161,35 @@ impl AisTarget {
     pub fn age_s(&self, now_ns: u64) -> f64 {
         ns_to_s(now_ns.saturating_sub(self.last_seen_ns))
     }
+}
 
-    /// Velocity over ground (east, north), m/s; zero when SOG is not reported, along the
-    /// heading (or zero) when COG is not.
-    fn velocity(&self) -> (f64, f64) {
-        velocity_en(
-            self.sog_m_s,
-            self.cog_deg.or(self.heading_deg.map(f64::from)),
-        )
+/// A radar target sentence waiting for the next frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum PendingPlot {
+    /// TTM: distance (m) and bearing (degrees, true or relative to the bow).
+    Polar {
+        target: u16,
+        distance_m: f64,
+        bearing_deg: f64,
+        relative: bool,
+    },
+    /// TLL: latitude and longitude.
+    Geo {
+        target: u16,
+        lat_deg: f64,
+        lon_deg: f64,
+    },
+}
+
+impl PendingPlot {
+    fn target(&self) -> u16 {
+        match *self {
+            Self::Polar { target, .. } | Self::Geo { target, .. } => target,
+        }
     }
 }
 
-/// Which own-ship inputs a frame was filled from, and how many tracks it holds.
+/// Which own-ship inputs a frame was filled from, and how many contacts it holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct FrameStatus {
     /// `psi` came from a fresh HDT/THS (or VDO heading).
@@ -187,8 +204,10 @@ pub struct FrameStatus {
     pub velocity_fresh: bool,
     /// The fix was the own ship's AIS (VDO) because RMC was stale or absent.
     pub position_from_vdo: bool,
-    /// Valid tracks written.
-    pub tracks: usize,
+    /// AIS reports written.
+    pub ais_reports: usize,
+    /// Radar plots written.
+    pub plots: usize,
     /// AIS targets held in the table.
     pub targets: usize,
 }
@@ -249,6 +268,10 @@ struct Core {
     targets: Vec<AisTarget>,
     max_targets: usize,
     require_checksum: bool,
+    /// AIS reports received since the last frame, oldest first, one per station.
+    pending_ais: Vec<AisTarget>,
+    /// Radar target sentences received since the last frame, one per target number.
+    pending_plots: Vec<PendingPlot>,
 }
 
 impl NmeaBridge {
@@ -270,6 +293,8 @@ impl NmeaBridge {
                 targets: Vec::with_capacity(max_targets),
                 max_targets,
                 require_checksum: config.require_checksum,
+                pending_ais: Vec::with_capacity(MAX_AIS_REPORTS),
+                pending_plots: Vec::with_capacity(MAX_PLOTS),
             },
             config,
             goal: (0.0, 0.0),
@@ -351,13 +376,14 @@ impl NmeaBridge {
     }
 
     /// Fills `frame` for time `now_ns`: vessel id, a sequence number (+1 per call),
-    /// `stamp_ns = now_ns`, own state, goal, tracks; radar and boundary set to "no
-    /// return" (see the module docs). Returns what the own state was built from.
+    /// `stamp_ns = now_ns`, own state, goal, and the contacts received since the last
+    /// call; radar picture and boundary set to "no return" (see the module docs).
+    /// Returns what the own state was built from.
     pub fn fill_frame(&mut self, now_ns: u64, frame: &mut SensorFrame) -> FrameStatus {
         self.expire(now_ns);
         self.seq += 1;
         let cfg = &self.config;
-        let c = &self.core;
+        let c = &mut self.core;
         let mut st = FrameStatus {
             targets: c.targets.len(),
             ..FrameStatus::default()
@@ -369,7 +395,9 @@ impl NmeaBridge {
         frame.goal_y = self.goal.1;
         frame.radar = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
         frame.boundary = [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS];
-        frame.tracks = [Track::default(); MAX_TRACKS];
+        frame.scan = RadarScan::default();
+        frame.plots = [RadarPlot::default(); MAX_PLOTS];
+        frame.ais = [AisReport::default(); MAX_AIS_REPORTS];
 
         // Fix: RMC when fresh, else VDO when fresh, else the newer of the two (stale).
         let pos_to = s_to_ns(cfg.position_timeout_s);
@@ -415,7 +443,6 @@ impl NmeaBridge {
             ..OwnState::default()
         };
         let mut own_xy = None;
-        let mut own_v = (0.0, 0.0);
         if let Some(f) = fix {
             let (mut x, mut y) = cfg.origin.to_local(f.value.lat_deg, f.value.lon_deg);
             let course = f.value.cog_deg.or(Some(90.0 - f64::from(psi).to_degrees()));
@@ -431,61 +458,120 @@ impl NmeaBridge {
             own.u = u;
             own.v = v;
             own_xy = Some((x, y));
-            own_v = (vx, vy);
             st.position_fresh = fix_fresh;
             st.velocity_fresh = fix_fresh && f.value.sog_m_s.is_some();
             st.position_from_vdo = from_vdo;
         }
         frame.own = own;
 
-        // Tracks: nearest K within range and age.
+        // Contacts: what arrived since the last frame, each once.
         if let Some((ox, oy)) = own_xy {
-            let max_age = cfg.track_max_age_s.min(MAX_TRACK_AGE_S);
-            let mut best = [(f32::INFINITY, Track::default()); MAX_TRACKS];
-            for t in &c.targets {
-                let age = t.age_s(now_ns);
-                if age as f32 > max_age {
-                    continue;
-                }
-                let (tx, ty) = cfg.origin.to_local(t.lat_deg, t.lon_deg);
-                let (tvx, tvy) = t.velocity();
-                let dt = if cfg.extrapolate {
-                    age.min(cfg.max_extrapolation_s)
-                } else {
-                    0.0
-                };
-                let (dx, dy) = (tx + tvx * dt - ox, ty + tvy * dt - oy);
-                let d = dx.hypot(dy) as f32;
-                if d > cfg.track_range_m || !d.is_finite() {
-                    continue;
-                }
-                let track = Track {
-                    dx: dx as f32,
-                    dy: dy as f32,
-                    dvx: (tvx - own_v.0) as f32,
-                    dvy: (tvy - own_v.1) as f32,
-                    age_s: age as f32,
-                    valid: true,
-                };
-                if let Some(pos) = best.iter().position(|&(bd, _)| d < bd) {
-                    best.copy_within(pos..MAX_TRACKS - 1, pos + 1);
-                    if let Some(slot) = best.get_mut(pos) {
-                        *slot = (d, track);
-                    }
-                }
-            }
-            for (slot, (d, t)) in frame.tracks.iter_mut().zip(best) {
-                if d.is_finite() {
-                    *slot = t;
-                    st.tracks += 1;
-                }
-            }
+            c.write_contacts(now_ns, cfg, (ox, oy, psi), frame, &mut st);
         }
+        c.pending_ais.clear();
+        c.pending_plots.clear();
         st
     }
 }
 
 impl Core {
+    /// Writes the pending AIS reports and radar targets into `frame` for an own ship at
+    /// `(x, y)` with heading `psi`.
+    fn write_contacts(
+        &mut self,
+        now_ns: u64,
+        cfg: &NmeaConfig,
+        (ox, oy, psi): (f64, f64, f32),
+        frame: &mut SensorFrame,
+        st: &mut FrameStatus,
+    ) {
+        let mut n = 0;
+        for t in &self.pending_ais {
+            let (tx, ty) = cfg.origin.to_local(t.lat_deg, t.lon_deg);
+            let d = (tx - ox).hypot(ty - oy);
+            if d.is_nan() || d > f64::from(cfg.contact_range_m) {
+                continue;
+            }
+            let Some(sog) = t.sog_m_s else {
+                self.counters.ais_no_motion += 1;
+                continue;
+            };
+            let cog_deg = t.cog_deg.or(t.heading_deg.map(f64::from)).unwrap_or(0.0);
+            let Some(slot) = frame.ais.get_mut(n) else {
+                self.counters.contacts_dropped += 1;
+                continue;
+            };
+            *slot = AisReport {
+                mmsi: t.mmsi,
+                x: tx as f32,
+                y: ty as f32,
+                cog: heading_from_compass_deg(cog_deg as f32),
+                sog: sog as f32,
+                age_s: ns_to_s(now_ns.saturating_sub(t.last_seen_ns)) as f32,
+                class_b: t.msg_type == 18,
+                valid: true,
+            };
+            n += 1;
+        }
+        st.ais_reports = n;
+        let compass = f64::from(portpilot_protocol::frame::compass_deg_from_heading(psi));
+        let mut n = 0;
+        for p in &self.pending_plots {
+            let (range, bearing_deg) = match *p {
+                PendingPlot::Polar {
+                    distance_m,
+                    bearing_deg,
+                    relative,
+                    ..
+                } => (
+                    distance_m,
+                    if relative {
+                        bearing_deg
+                    } else {
+                        bearing_deg - compass
+                    },
+                ),
+                PendingPlot::Geo {
+                    lat_deg, lon_deg, ..
+                } => {
+                    let (tx, ty) = cfg.origin.to_local(lat_deg, lon_deg);
+                    let (dx, dy) = (tx - ox, ty - oy);
+                    // Compass bearing of the offset, then relative to the heading.
+                    (dx.hypot(dy), dx.atan2(dy).to_degrees() - compass)
+                }
+            };
+            if range.is_nan() || range > f64::from(RADAR_MAX_RANGE_M) {
+                continue;
+            }
+            let Some(slot) = frame.plots.get_mut(n) else {
+                self.counters.contacts_dropped += 1;
+                continue;
+            };
+            *slot = RadarPlot {
+                range_m: range as f32,
+                bearing: wrap_2pi((bearing_deg as f32).to_radians()),
+                valid: true,
+            };
+            n += 1;
+        }
+        st.plots = n;
+    }
+
+    /// Queues a radar target sentence for the next frame (one per target number).
+    fn push_plot(&mut self, p: PendingPlot) {
+        if let Some(q) = self
+            .pending_plots
+            .iter_mut()
+            .find(|q| q.target() == p.target())
+        {
+            *q = p;
+        } else if self.pending_plots.len() < MAX_PLOTS {
+            self.pending_plots.push(p);
+        } else {
+            self.counters.contacts_dropped += 1;
+        }
+    }
+
     fn heading(&self, now_ns: u64, cfg: &NmeaConfig) -> Option<f64> {
         let to = s_to_ns(cfg.heading_timeout_s);
         let fresh = |h: Option<Timed<f64>>| h.filter(|h| now_ns.saturating_sub(h.at_ns) <= to);
@@ -529,6 +615,32 @@ impl Core {
             }
             Sentence::Rmc(rmc) => {
                 self.apply_rmc(now_ns, &rmc);
+                true
+            }
+            Sentence::Ttm {
+                target,
+                distance_m,
+                bearing_deg,
+                relative,
+            } => {
+                self.push_plot(PendingPlot::Polar {
+                    target,
+                    distance_m,
+                    bearing_deg,
+                    relative,
+                });
+                true
+            }
+            Sentence::Tll {
+                target,
+                lat_deg,
+                lon_deg,
+            } => {
+                self.push_plot(PendingPlot::Geo {
+                    target,
+                    lat_deg,
+                    lon_deg,
+                });
                 true
             }
             Sentence::Vdm(f) => {
@@ -619,6 +731,16 @@ impl Core {
             last_seen_ns: now_ns,
             reports: 1,
         };
+        // The report goes to the next frame, once (the latest of a station).
+        if let Some(q) = self.pending_ais.iter_mut().find(|q| q.mmsi == p.mmsi) {
+            *q = report;
+        } else {
+            if self.pending_ais.len() >= MAX_AIS_REPORTS {
+                self.pending_ais.remove(0);
+                self.counters.contacts_dropped += 1;
+            }
+            self.pending_ais.push(report);
+        }
         if let Some(t) = self.targets.iter_mut().find(|t| t.mmsi == p.mmsi) {
             *t = AisTarget {
                 first_seen_ns: t.first_seen_ns,

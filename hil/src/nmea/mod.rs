@@ -10,8 +10,9 @@
 //! bytes --framing::LineFramer--> lines --sentence::parse_line--> Sentence
 //!   Sentence::{Hdt, Ths, Rot, Rmc} -------------------------------> own-ship state
 //!   Sentence::Vdm --ais::FragmentAssembler--> payload --ais::decode_payload--> AisMessage
-//!       VDM (other ships) -> target table;  VDO (own ship) -> own-ship fallback fix
-//! NmeaBridge::fill_frame(now) -> SensorFrame (own state, tracks, radar/boundary = no return)
+//!       VDM (other ships) -> target table + AIS reports;  VDO (own ship) -> own-ship fallback fix
+//!   Sentence::{Ttm, Tll} -----------------------------------------> radar plots
+//! NmeaBridge::fill_frame(now) -> SensorFrame (own state, contacts, radar/boundary = no return)
 //! Command --autopilot::encode_command--> "$INHTC,..." (+ "$PPPLC,..." proprietary)
 //! ```
 //!
@@ -24,6 +25,8 @@
 //! | ROT | rate of turn, degrees/minute, `-` = bow turns to port | status `A`; `V` = not valid |
 //! | RMC | UTC time, status, lat/lon, SOG (knots), COG (degrees true), date, mode | status `A` and mode not `N` |
 //! | VDM / VDO | AIS radio payload, multi-fragment | message types 1, 2, 3 (class A) and 18 (class B) decoded |
+//! | TTM | target number, distance, bearing (true `T` or relative `R`), distance unit (`K`, `N`, `S`), status | status `L` (lost) = not valid |
+//! | TLL | target number, latitude, longitude, status | status `L` (lost) = not valid |
 //!
 //! Any other well-formed sentence is counted as `unknown_sentence`; decoded AIS messages of
 //! other types as `ais_unsupported_type` (neither is an error of the stream, both are
@@ -101,6 +104,10 @@ pub struct NmeaCounters {
     pub ais_no_position: u64,
     /// AIS targets evicted from the full table to admit a new one (oldest report first).
     pub ais_targets_evicted: u64,
+    /// AIS position reports without a speed over ground; not put into frames.
+    pub ais_no_motion: u64,
+    /// Contacts (AIS reports, radar targets) that did not fit into one frame.
+    pub contacts_dropped: u64,
 }
 
 impl NmeaCounters {

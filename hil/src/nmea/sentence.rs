@@ -1,6 +1,6 @@
 //! One NMEA 0183 line -> one typed [`Sentence`]: character check, optional NMEA 4 tag
-//! block, `*hh` checksum, talker-agnostic address, and the fields of HDT, THS, ROT, RMC
-//! and VDM/VDO. Invariant: every failure is a [`Rejection`] naming its cause; no panics,
+//! block, `*hh` checksum, talker-agnostic address, and the fields of HDT, THS, ROT, RMC,
+//! VDM/VDO and the radar's target sentences TTM and TLL. Invariant: every failure is a [`Rejection`] naming its cause; no panics,
 //! no allocation (fields are borrowed from the line).
 
 /// Why a line was dropped (each maps to one [`NmeaCounters`](super::NmeaCounters) field).
@@ -118,6 +118,28 @@ pub enum Sentence<'a> {
     Rmc(Rmc),
     /// VDM/VDO: one AIS fragment.
     Vdm(VdmFragment<'a>),
+    /// TTM: a radar (ARPA) target's range and bearing from the own ship. Lost targets
+    /// (status `L`) are rejected as [`Rejection::NotValid`].
+    Ttm {
+        /// Target number, 0..=999.
+        target: u16,
+        /// Distance from the own ship, m (converted from the sentence's unit).
+        distance_m: f64,
+        /// Bearing from the own ship, degrees, `[0, 360)`.
+        bearing_deg: f64,
+        /// The bearing is relative to the bow (`R`), not true (`T`).
+        relative: bool,
+    },
+    /// TLL: a radar (ARPA) target's latitude and longitude. Lost targets (status `L`)
+    /// are rejected as [`Rejection::NotValid`].
+    Tll {
+        /// Target number, 0..=999.
+        target: u16,
+        /// Latitude, degrees north.
+        lat_deg: f64,
+        /// Longitude, degrees east.
+        lon_deg: f64,
+    },
 }
 
 /// XOR of every byte: the NMEA checksum of the bytes between the start delimiter and `*`.
@@ -426,6 +448,73 @@ fn parse_vdm(mut f: Fields<'_>, own: bool) -> Result<Sentence<'_>, Rejection> {
     }))
 }
 
+/// The target-status field of TTM and TLL: `T` tracking, `Q` acquiring, `L` lost (not
+/// valid); empty is taken as tracking.
+fn target_status(f: &[u8]) -> Result<(), Rejection> {
+    match single_char(f)? {
+        None | Some(b'T' | b'Q') => Ok(()),
+        Some(b'L') => Err(Rejection::NotValid),
+        Some(_) => Err(Rejection::UnparsableField),
+    }
+}
+
+fn target_number(f: &[u8]) -> Result<u16, Rejection> {
+    let n = parse_uint(f)?;
+    u16::try_from(n)
+        .ok()
+        .filter(|&n| n <= 999)
+        .ok_or(Rejection::UnparsableField)
+}
+
+/// `$--TTM,nn,dist,brg,T|R,spd,crs,T|R,dcpa,tcpa,K|N|S,name,status,ref,time,acq`.
+fn parse_ttm(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let target = target_number(f.next()?)?;
+    let dist = parse_decimal(f.next()?)?;
+    let bearing = heading_field(f.next()?)?;
+    let relative = match single_char(f.next()?)? {
+        Some(b'T') => false,
+        Some(b'R') => true,
+        _ => return Err(Rejection::UnparsableField),
+    };
+    let _speed = parse_decimal(f.next()?)?;
+    let _course = heading_field(f.next()?)?;
+    let _course_ref = single_char(f.next()?)?;
+    let _dcpa = parse_decimal(f.next()?)?;
+    let _tcpa = parse_decimal(f.next()?)?;
+    let unit = match single_char(f.next()?)? {
+        Some(b'K') => 1000.0,
+        Some(b'N') => 1852.0,
+        Some(b'S') => 1609.344,
+        _ => return Err(Rejection::UnparsableField),
+    };
+    let _name = f.next_opt();
+    target_status(f.next_opt())?;
+    match (dist, bearing) {
+        (Some(d), Some(bearing_deg)) if (0.0..=1000.0).contains(&d) => Ok(Sentence::Ttm {
+            target,
+            distance_m: d * unit,
+            bearing_deg,
+            relative,
+        }),
+        (Some(_), Some(_)) => Err(Rejection::UnparsableField),
+        _ => Err(Rejection::NotValid),
+    }
+}
+
+/// `$--TLL,nn,lat,N|S,lon,E|W,name,time,status,ref`.
+fn parse_tll(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let target = target_number(f.next()?)?;
+    let (lat, ns, lon, ew) = (f.next()?, f.next()?, f.next()?, f.next()?);
+    let _name = f.next_opt();
+    let _time = parse_time(f.next_opt())?;
+    target_status(f.next_opt())?;
+    Ok(Sentence::Tll {
+        target,
+        lat_deg: parse_coordinate(lat, ns, 2, b'N', b'S')?,
+        lon_deg: parse_coordinate(lon, ew, 3, b'E', b'W')?,
+    })
+}
+
 /// Parses one framed line (optional tag block, then `$...` or `!...`, no terminator).
 ///
 /// Checks, in order: printable ASCII only ([`Rejection::BadCharacter`]); the tag block
@@ -463,6 +552,8 @@ pub fn parse_line(line: &[u8], require_checksum: bool) -> Result<Sentence<'_>, R
         (b'$', b"THS") => parse_ths(f),
         (b'$', b"ROT") => parse_rot(f),
         (b'$', b"RMC") => parse_rmc(f),
+        (b'$', b"TTM") => parse_ttm(f),
+        (b'$', b"TLL") => parse_tll(f),
         (b'!', b"VDM") => parse_vdm(f, false),
         (b'!', b"VDO") => parse_vdm(f, true),
         _ => Err(Rejection::UnknownSentence),

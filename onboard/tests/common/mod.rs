@@ -6,7 +6,7 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas on purpose
 
 use portpilot_onboard::autopilot::AutopilotConfig;
-use portpilot_protocol::messages::{OwnState, SensorFrame, Track};
+use portpilot_protocol::messages::{AisReport, OwnState, RadarPlot, RadarScan, SensorFrame, Track};
 use portpilot_protocol::policy::{Architecture, Policy, Provenance};
 use portpilot_protocol::{
     ACTION_DIM, ActionSpec, BOUNDARY_DIRS, MAX_TRACKS, OBS_DIM, ObservationLayout,
@@ -172,21 +172,94 @@ pub fn open_water(seq: u64, speed: f32) -> SensorFrame {
     }
 }
 
+/// A confirmed, fresh track with the given relative position and velocity (1 m and
+/// 0.1 m/s standard deviations).
+pub fn track(dx: f32, dy: f32, dvx: f32, dvy: f32) -> Track {
+    Track {
+        dx,
+        dy,
+        dvx,
+        dvy,
+        age_s: 0.0,
+        pos_sigma_m: 1.0,
+        vel_sigma_m_s: 0.1,
+        id: 1,
+        valid: true,
+    }
+}
+
+/// Writes vessel `n`'s contacts into `f`: its AIS report (MMSI `244_000_100 + n`) and
+/// its radar plot from the own ship, seen by a full sweep. `(x, y)`, `(vx, vy)`: world
+/// position and velocity over ground.
+pub fn add_vessel(f: &mut SensorFrame, n: usize, (x, y): (f32, f32), (vx, vy): (f32, f32)) {
+    let (dx, dy) = (x - f.own.x, y - f.own.y);
+    if let Some(a) = f.ais.get_mut(n) {
+        *a = AisReport {
+            mmsi: 244_000_100 + n as u32,
+            x,
+            y,
+            cog: vy.atan2(vx),
+            sog: vx.hypot(vy),
+            age_s: 0.0,
+            class_b: false,
+            valid: true,
+        };
+    }
+    f.scan = RadarScan {
+        start: 0.0,
+        width: core::f32::consts::TAU,
+    };
+    let range = dx.hypot(dy);
+    if let Some(p) = f.plots.get_mut(n)
+        && range < portpilot_protocol::RADAR_MAX_RANGE_M
+    {
+        *p = RadarPlot {
+            range_m: range,
+            bearing: portpilot_protocol::frame::relative_bearing_cw(dx, dy, f.own.psi),
+            valid: true,
+        };
+    }
+}
+
+/// No tracks.
+pub fn no_tracks() -> [Track; MAX_TRACKS] {
+    [Track::default(); MAX_TRACKS]
+}
+
 /// [`open_water`] with a target dead ahead at `range` m on a reciprocal course at
-/// `target_speed` m/s (closing at `speed + target_speed`).
+/// `target_speed` m/s (closing at `speed + target_speed`): its AIS report and its radar
+/// plot are in the frame, so the autopilot's tracker holds it from the first frame.
 pub fn head_on(seq: u64, speed: f32, range: f32, target_speed: f32) -> SensorFrame {
     let mut f = open_water(seq, speed);
-    f.tracks[0] = Track {
-        dx: 0.0,
-        dy: range,
-        dvx: 0.0,
-        dvy: -(speed + target_speed),
+    f.ais[0] = AisReport {
+        mmsi: 244_000_777,
+        x: 0.0,
+        y: range,
+        cog: -core::f32::consts::FRAC_PI_2,
+        sog: target_speed,
         age_s: 0.0,
+        class_b: false,
+        valid: true,
+    };
+    f.scan = RadarScan {
+        start: 0.0,
+        width: core::f32::consts::TAU,
+    };
+    f.plots[0] = RadarPlot {
+        range_m: range,
+        bearing: 0.0,
         valid: true,
     };
     // The radar sees the hull too (near edge ~1 m closer).
     f.radar[0] = range - 1.0;
     f
+}
+
+/// The track of [`head_on`]'s target, as the tracker reports it.
+pub fn head_on_tracks(speed: f32, range: f32, target_speed: f32) -> [Track; MAX_TRACKS] {
+    let mut t = no_tracks();
+    t[0] = track(0.0, range, 0.0, -(speed + target_speed));
+    t
 }
 
 /// [`open_water`] with a straight quay across the bow at `range` m: each radar sector
@@ -223,6 +296,38 @@ pub fn boxed_in(seq: u64, speed: f32, range: f32, radar: bool) -> SensorFrame {
 pub fn clutter(seq: u64) -> SensorFrame {
     let mut f = open_water(seq, 1.0);
     f.radar = [10.0; RADAR_SECTORS];
+    f
+}
+
+/// [`open_water`] with every plot slot full of clutter scattered over the swept sector
+/// (a different pattern each `seq`), and AIS reports with bad fields: the tracker's
+/// worst case.
+pub fn plot_flood(seq: u64) -> SensorFrame {
+    let mut f = open_water(seq, 1.0);
+    let mut rng = Rng(seq.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    f.scan = RadarScan {
+        start: rng.range(0.0, 6.0),
+        width: 1.3,
+    };
+    for p in f.plots.iter_mut() {
+        *p = RadarPlot {
+            range_m: rng.range(0.0, 200.0),
+            bearing: (f.scan.start + rng.range(0.0, 1.3)).rem_euclid(core::f32::consts::TAU),
+            valid: true,
+        };
+    }
+    for (k, a) in f.ais.iter_mut().enumerate() {
+        *a = AisReport {
+            mmsi: 1 + k as u32,
+            x: rng.range(-300.0, 300.0),
+            y: rng.range(-300.0, 300.0),
+            cog: rng.range(-3.0, 3.0),
+            sog: if k % 2 == 0 { f32::NAN } else { 99.0 },
+            age_s: rng.range(0.0, 5.0),
+            class_b: false,
+            valid: true,
+        };
+    }
     f
 }
 

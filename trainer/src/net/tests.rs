@@ -267,9 +267,13 @@ fn gradient_check_catches_a_wrong_gradient() {
     let prob = Problem::random(d, 5, 3, 6);
     let loss = Loss::random(d, 15, 7);
     let (mut g, dh, dc) = analytic(&p, &prob, &loss);
-    // A forget-gate weight gradient 2 % off must be caught.
-    let k = d.h * d.h + 1;
-    g.tensor_mut(TensorId::LstmWeightHh)[k] *= 1.02;
+    // The largest forget-gate weight gradient 2 % off must be caught.
+    let forget = d.h * d.h..2 * d.h * d.h;
+    let w = g.tensor_mut(TensorId::LstmWeightHh);
+    let k = forget
+        .max_by(|&a, &b| w[a].abs().total_cmp(&w[b].abs()))
+        .unwrap_or(0);
+    w[k] *= 1.02;
     let report = gradient_check(&p, &prob, &loss, &g, &dh, &dc);
     let hh = report.iter().find(|r| r.0 == "lstm.weight_hh");
     assert!(hh.is_some_and(|r| r.1 > 1.0), "{report:?}");

@@ -11,8 +11,9 @@ const OBSTACLE: Color = Color::hex(0x7f7f7f);
 const TICK_S: f64 = portpilot_protocol::TICK_PERIOD_S as f64;
 use anyhow::{Context, Result};
 use portpilot_onboard::colreg::Encounter;
-use portpilot_protocol::{ACTION_DIM, OBS_DIM, SensorFrame, observe};
+use portpilot_protocol::{ACTION_DIM, MAX_TRACKS, OBS_DIM, SensorFrame, Track};
 use portpilot_sim::map::{Map, Shape};
+use portpilot_sim::perception::Perception;
 use portpilot_sim::stage::Stage;
 use portpilot_sim::vessel::Demand;
 use portpilot_sim::world::{Outcome, World, WorldConfig};
@@ -115,6 +116,8 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
         .collect();
     let mut obs = vec![0.0f32; n * OBS_DIM];
     let mut frames = vec![SensorFrame::default(); n];
+    let mut perception = vec![Perception::new(); n];
+    let mut tracks = vec![[Track::default(); MAX_TRACKS]; n];
     let mut actions = vec![0.0f32; n * ACTION_DIM];
     let mut demands = vec![
         Demand {
@@ -128,11 +131,13 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
         for i in 0..n {
             let dst = &mut obs[i * OBS_DIM..(i + 1) * OBS_DIM];
             if w.usvs[i].active {
-                w.sense(i, &mut frames[i]);
-                observe(&frames[i], &mut one);
+                perception[i].perceive(&mut w, i, &mut frames[i], &mut one);
+                tracks[i] = perception[i].tracks;
                 dst.copy_from_slice(&one);
             } else {
                 dst.fill(0.0);
+                perception[i].clear();
+                tracks[i] = [Track::default(); MAX_TRACKS];
                 frames[i] = SensorFrame::default();
             }
         }
@@ -140,6 +145,7 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
             &PilotInput {
                 obs: &obs,
                 frames: &frames,
+                tracks: &tracks,
             },
             &mut actions,
         );

@@ -1,7 +1,7 @@
 //! `bench`: the tick timed on realistic input, with allocations counted.
 //!
 //! Each tick gets the next frame as wire bytes (the deployed path: decode, failsafe,
-//! observation, LSTM step, shield), from the closed-loop transit of [`crate::scene`] or
+//! tracker, observation, LSTM step, shield), from the closed-loop transit of [`crate::scene`] or
 //! from a file of recorded frames. Only the `tick` call is timed and only it runs with
 //! the allocation counter on; a deliberate allocation at the end proves the counter
 //! live.
@@ -17,7 +17,7 @@ use crate::scene::Scene;
 use crate::{BenchArgs, autopilot_config, load, share_weights};
 
 enum Source {
-    Scene(Scene),
+    Scene(Box<Scene>),
     File { bytes: Vec<u8>, next: usize },
 }
 
@@ -53,7 +53,10 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let mut fleet = Vec::with_capacity(args.autopilots);
     for i in 0..args.autopilots {
         let src = match &frames {
-            None => Source::Scene(Scene::new(args.seed + i as u64)),
+            None => Source::Scene(Box::new(Scene::new(
+                args.seed + i as u64,
+                args.clutter_flood,
+            ))),
             Some(bytes) => Source::File {
                 bytes: bytes.clone(),
                 next: 0,

@@ -169,6 +169,10 @@ pub struct BenchArgs {
     /// `SensorFrame` wire messages for one vessel.
     #[arg(long)]
     pub frames: Option<PathBuf>,
+    /// Fill every frame of the built-in scene up with clutter plots (the tracker's worst
+    /// case: a full plot list every tick).
+    #[arg(long)]
+    pub clutter_flood: bool,
     /// Before every tick, write this many MiB of other memory, so that each tick starts
     /// with the autopilot's weights and state out of the caches, as on a computer shared
     /// with other processes (0: the tick runs hot, back to back).

@@ -1,13 +1,16 @@
 //! A closed-loop harbour transit for `bench`: the own vessel follows the commands the
 //! autopilot gives it (first-order response of surge and yaw rate) along a 160 m wide
 //! channel, meeting a stream of scripted vessels — head-on, crossing from either side,
-//! overtaken — so that the tick sees what it sees in port: tracks appearing and
-//! leaving, radar returns from hulls and quays, the boundary close on one side, and the
-//! shield engaging when the policy lets a target close in.
+//! overtaken — so that the tick sees what it sees in port: radar plots of a 2.5 s sweep
+//! with range and bearing errors and misses, AIS reports of two vessels in three, clutter
+//! close aboard, tracks appearing and leaving, returns from hulls and quays, the boundary
+//! close on one side, and the shield engaging when the policy lets a target close in.
+//! With `flood`, every frame's plot list is filled up with clutter: the tracker's worst
+//! case.
 
 use portpilot_protocol::messages::{
-    BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS,
-    SensorFrame, Track, radar_sector_of,
+    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_PLOTS, OwnState, RADAR_MAX_RANGE_M,
+    RADAR_SECTORS, RadarPlot, RadarScan, SensorFrame, radar_sector_of,
 };
 use portpilot_protocol::{Command, TICK_PERIOD_S};
 
@@ -16,12 +19,18 @@ const HALF_WIDTH: f32 = 80.0;
 /// Scripted vessels alive at once.
 const TARGETS: usize = 10;
 
+/// Antenna turn per tick, rad (a 2.5 s sweep at 0.5 s ticks).
+const SWEEP_PER_TICK: f32 = std::f32::consts::TAU / 5.0;
+
 #[derive(Clone, Copy, Default)]
 struct Target {
     x: f32,
     y: f32,
     vx: f32,
     vy: f32,
+    /// Seconds to its next AIS report; negative: it carries no transponder.
+    ais_in_s: f32,
+    mmsi: u32,
 }
 
 /// A small, seeded generator (SplitMix64), so a bench run is reproducible.
@@ -47,11 +56,15 @@ pub struct Scene {
     rng: Rng,
     seq: u64,
     stamp_ns: u64,
+    /// Antenna bearing, rad clockwise from the bow.
+    phase: f32,
+    next_mmsi: u32,
+    flood: bool,
 }
 
 impl Scene {
-    /// A scene from a seed.
-    pub fn new(seed: u64) -> Self {
+    /// A scene from a seed; `flood` fills every frame's plots up with clutter.
+    pub fn new(seed: u64, flood: bool) -> Self {
         let mut s = Self {
             own: OwnState {
                 x: 0.0,
@@ -65,6 +78,9 @@ impl Scene {
             rng: Rng(seed),
             seq: 0,
             stamp_ns: 0,
+            phase: 0.0,
+            next_mmsi: 244_000_001,
+            flood,
         };
         for i in 0..TARGETS {
             s.targets[i] = s.spawn();
@@ -74,6 +90,18 @@ impl Scene {
 
     /// A new scripted vessel somewhere ahead of the own vessel.
     fn spawn(&mut self) -> Target {
+        let mut t = self.spawn_motion();
+        self.next_mmsi += 1;
+        t.mmsi = self.next_mmsi;
+        t.ais_in_s = if self.next_mmsi.is_multiple_of(3) {
+            -1.0
+        } else {
+            self.rng.uniform(0.0, 10.0)
+        };
+        t
+    }
+
+    fn spawn_motion(&mut self) -> Target {
         let ahead = self.own.x + self.rng.uniform(60.0, 400.0);
         match self.rng.next() % 4 {
             // Head-on, in the opposite lane or close to ours.
@@ -82,6 +110,7 @@ impl Scene {
                 y: self.rng.uniform(-40.0, 40.0),
                 vx: -self.rng.uniform(1.0, 3.0),
                 vy: 0.0,
+                ..Target::default()
             },
             // Crossing from starboard (south) or port (north).
             1 | 2 => {
@@ -95,6 +124,7 @@ impl Scene {
                     y: side * HALF_WIDTH * 0.9,
                     vx: self.rng.uniform(-0.5, 0.5),
                     vy: -side * self.rng.uniform(0.8, 2.0),
+                    ..Target::default()
                 }
             }
             // Slower vessel being overtaken.
@@ -103,8 +133,16 @@ impl Scene {
                 y: self.own.y + self.rng.uniform(-10.0, 10.0),
                 vx: self.rng.uniform(0.3, 0.9),
                 vy: 0.0,
+                ..Target::default()
             },
         }
+    }
+
+    /// A standard normal draw (Box-Muller).
+    fn gauss(&mut self) -> f32 {
+        let u1 = self.rng.uniform(1e-6, 1.0);
+        let u2 = self.rng.uniform(0.0, 1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
     }
 
     /// Advances one tick under the last command and returns the next frame.
@@ -133,10 +171,81 @@ impl Scene {
         self.frame()
     }
 
-    fn frame(&self) -> SensorFrame {
+    /// The radar's plots of this tick's sector and the AIS reports due, into `f`.
+    fn contacts(&mut self, f: &mut SensorFrame) {
         let o = self.own;
-        let (s, c) = o.psi.sin_cos();
-        let (vx, vy) = (o.u * c - o.v * s, o.u * s + o.v * c);
+        let scan = RadarScan {
+            start: self.phase,
+            width: SWEEP_PER_TICK,
+        };
+        self.phase = (self.phase + SWEEP_PER_TICK).rem_euclid(std::f32::consts::TAU);
+        f.scan = scan;
+        let mut n = 0;
+        let mut ais = 0;
+        for i in 0..TARGETS {
+            let t = self.targets[i];
+            let (dx, dy) = (t.x - o.x, t.y - o.y);
+            let d = dx.hypot(dy);
+            let bearing = (o.psi - dy.atan2(dx)).rem_euclid(std::f32::consts::TAU);
+            if d < RADAR_MAX_RANGE_M - 5.0
+                && scan.covers(bearing)
+                && self.rng.uniform(0.0, 1.0) < 0.9
+            {
+                let range = (d + 1.5 * self.gauss()).clamp(0.0, RADAR_MAX_RANGE_M);
+                let b = (bearing + 0.0175 * self.gauss()).rem_euclid(std::f32::consts::TAU);
+                if let Some(p) = f.plots.get_mut(n) {
+                    *p = RadarPlot {
+                        range_m: range,
+                        bearing: if b < std::f32::consts::TAU { b } else { 0.0 },
+                        valid: true,
+                    };
+                    n += 1;
+                }
+            }
+            let tg = &mut self.targets[i];
+            if tg.ais_in_s >= 0.0 {
+                tg.ais_in_s -= TICK_PERIOD_S;
+                if tg.ais_in_s < 0.0 {
+                    tg.ais_in_s += 10.0;
+                    let (ex, ey) = (3.0 * self.gauss(), 3.0 * self.gauss());
+                    if let Some(r) = f.ais.get_mut(ais) {
+                        *r = AisReport {
+                            mmsi: t.mmsi,
+                            x: t.x - 0.5 * t.vx + ex,
+                            y: t.y - 0.5 * t.vy + ey,
+                            cog: t.vy.atan2(t.vx),
+                            sog: t.vx.hypot(t.vy),
+                            age_s: 0.5,
+                            class_b: false,
+                            valid: true,
+                        };
+                        ais += 1;
+                    }
+                }
+            }
+        }
+        let clutter = if self.flood {
+            MAX_PLOTS - n
+        } else {
+            usize::from(self.rng.uniform(0.0, 1.0) < 0.4)
+        };
+        for _ in 0..clutter {
+            let range = 3.0 + 37.0 * self.rng.uniform(0.0, 1.0).powi(2);
+            let b = (scan.start + scan.width * self.rng.uniform(0.0, 1.0))
+                .rem_euclid(std::f32::consts::TAU);
+            if let Some(p) = f.plots.get_mut(n) {
+                *p = RadarPlot {
+                    range_m: range,
+                    bearing: if b < std::f32::consts::TAU { b } else { 0.0 },
+                    valid: true,
+                };
+                n += 1;
+            }
+        }
+    }
+
+    fn frame(&mut self) -> SensorFrame {
+        let o = self.own;
         let mut f = SensorFrame {
             vessel_id: 0,
             seq: self.seq,
@@ -147,25 +256,10 @@ impl Scene {
             goal_y: 0.0,
             ..SensorFrame::default()
         };
-        // Tracks: nearest first.
-        let mut near: [(f32, usize); TARGETS] = [(f32::MAX, 0); TARGETS];
-        for (i, t) in self.targets.iter().enumerate() {
-            near[i] = ((t.x - o.x).hypot(t.y - o.y), i);
-        }
-        near.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (slot, &(d, i)) in f.tracks.iter_mut().zip(near.iter()).take(MAX_TRACKS) {
-            if d > 400.0 {
-                continue;
-            }
-            let t = self.targets[i];
-            *slot = Track {
-                dx: t.x - o.x,
-                dy: t.y - o.y,
-                dvx: t.vx - vx,
-                dvy: t.vy - vy,
-                age_s: 0.5 * (i % 3) as f32,
-                valid: true,
-            };
+        self.contacts(&mut f);
+        // Hull returns in the range picture.
+        for t in &self.targets {
+            let d = (t.x - o.x).hypot(t.y - o.y);
             if d < RADAR_MAX_RANGE_M {
                 let bearing_ccw = (t.y - o.y).atan2(t.x - o.x) - o.psi;
                 let k = radar_sector_of((-bearing_ccw).rem_euclid(std::f32::consts::TAU));

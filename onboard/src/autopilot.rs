@@ -188,14 +188,19 @@ impl Autopilot {
     }
 
     /// One tick of the frame-driven schedule, run on the arrival of `bytes`: the
-    /// sensor's clock is the autopilot's. A decodable frame's source stamp is the tick's
-    /// time; anything else is taken to have arrived one tick period after the previous
-    /// tick. A recorded sequence of arrivals therefore replays to the same commands
-    /// whatever the wall-clock timing of the run was.
+    /// sensor's clock is the autopilot's. A decodable frame's source stamp gives the
+    /// tick's time, within the failsafe's plausibility limits
+    /// ([`Failsafe::arrival_time`]); anything else is taken to have arrived one tick
+    /// period after the previous tick. A recorded sequence of arrivals therefore replays
+    /// to the same commands whatever the wall-clock timing of the run was.
     pub fn tick_on_arrival(&mut self, bytes: &[u8]) -> Command {
         let event = self.decode_event(bytes);
         let now_ns = match event {
-            FrameEvent::Frame { stamp_ns, .. } => stamp_ns,
+            FrameEvent::Frame {
+                stamp_ns, mission, ..
+            } => self
+                .failsafe
+                .arrival_time(self.last_now_ns, stamp_ns, mission),
             _ => self.last_now_ns.saturating_add(self.config.tick_period_ns),
         };
         self.process(now_ns, event)

@@ -14,18 +14,42 @@
 //! | backwards | `seq` further below the last fresh frame's, or `seq` above it with an earlier source stamp | `SEQ_BACKWARDS` | `frames_out_of_order` |
 //! | stuck | `stuck_frames` consecutive deliveries that do not advance: the same `seq`, or a new `seq` with the same source stamp | `SEQ_STUCK` | `stuck_events` (entries); repeats of a `seq` also count in `frames_out_of_order` |
 //! | invalid | a frame that decoded but has a non-finite or out-of-range field | `INVALID_FRAME` | `frames_invalid` |
+//! | implausible stamp | a source stamp above [`MAX_STAMP_NS`], or one that runs ahead of the reference frame's by more than the autopilot's clock advanced since that frame's arrival plus `max_stamp_lead_ns` | `INVALID_FRAME` | `frames_invalid` |
 //! | decode burst | `decode_burst` decoding failures (CRC or other) with no decodable frame between them | `CRC_FAILURE` | `frames_crc`, `frames_malformed` (every failure) |
 //! | policy | the network produced a non-finite mean or value | `POLICY_NON_FINITE` | `policy_non_finite` |
 //!
 //! A *fresh* frame is a decoded, valid frame whose `seq` and source stamp both advance
-//! past the last fresh frame's (`frames_ok` counts them). Freshness is timed by arrival on
-//! the autopilot's clock, never by the source stamp, so the two clocks need no agreement.
+//! past the last fresh frame's, by a plausible amount (`frames_ok` counts them).
+//! Freshness is timed by arrival on the autopilot's clock, never by the source stamp, so
+//! the two clocks need no common origin (only about the same rate, see *Timestamp
+//! plausibility*).
 //! A single repeat or decoding failure below its threshold is not a fault: the tick holds
 //! the previous command ([`Verdict::Hold`]), as it does when nothing new arrived, until the
 //! stale timeout decides.
 //!
 //! A frame that goes backwards re-bases the sequence (the source restarted), so the
 //! restarted stream can recover the vessel.
+//!
+//! # Timestamp plausibility
+//!
+//! A source stamp is checked against two references before its frame can count:
+//!
+//! - **the local clock**: a stamp above [`MAX_STAMP_NS`] is refused outright. No
+//!   working clock reads that (it is `i64::MAX` ns, the year 2262 on a Unix clock), and
+//!   a clock that starts there has no room left to run: on the frame schedule, where the
+//!   frames are the autopilot's clock, one such frame would move the clock to where the
+//!   watchdog's ticks saturate and the silence after it could never go stale.
+//! - **the previous frame**: against the reference frame (the last fresh or re-basing
+//!   one), a stamp may advance by at most the time the autopilot's clock advanced since
+//!   that frame arrived, plus `max_stamp_lead_ns`. The two clocks need no common origin,
+//!   only about the same rate.
+//!
+//! An implausible frame latches the failsafe as an invalid frame and is not run. One
+//! that runs too far ahead re-bases the sequence, as a backwards one does (a source
+//! whose clock stepped can recover the vessel; a forged frame costs a latch and a
+//! recovery, and cannot silence the watchdog). [`Failsafe::arrival_time`] gives the
+//! frame schedule its clock: the stamp, advanced from the reference frame, only as far
+//! as these checks allow.
 //!
 //! # Missions
 //!
@@ -89,7 +113,17 @@ pub struct FailsafeConfig {
     /// the reordering a network can produce in a few ticks; a real restart begins a new
     /// mission or falls further back.
     pub reorder_window: u64,
+    /// How far a frame's source stamp may run ahead of the reference frame's, beyond
+    /// the time the autopilot's clock advanced since that frame arrived, ns (see
+    /// *Timestamp plausibility*). Default 60 s: more than two working clocks drift
+    /// apart over any gap the stale timeout lets pass, and more than a lockstep
+    /// simulator leaves between a vessel's frames when it holds the vessel partitioned
+    /// for up to 120 ticks (the frames are the clock there).
+    pub max_stamp_lead_ns: u64,
 }
+
+/// The latest plausible source stamp, ns: `i64::MAX` (see *Timestamp plausibility*).
+pub const MAX_STAMP_NS: u64 = i64::MAX as u64;
 
 impl Default for FailsafeConfig {
     fn default() -> Self {
@@ -106,6 +140,7 @@ impl FailsafeConfig {
             decode_burst: 3,
             recovery_frames: 4,
             reorder_window: 8,
+            max_stamp_lead_ns: 60_000_000_000,
         }
     }
 
@@ -122,6 +157,9 @@ impl FailsafeConfig {
         }
         if self.recovery_frames == 0 {
             return Err("failsafe.recovery_frames must be at least 1");
+        }
+        if self.max_stamp_lead_ns == 0 || self.max_stamp_lead_ns > MAX_STAMP_NS {
+            return Err("failsafe.max_stamp_lead_ns must be in [1, i64::MAX] ns");
         }
         Ok(())
     }
@@ -197,8 +235,10 @@ pub struct Failsafe {
     config: FailsafeConfig,
     /// Autopilot time of the last fresh frame's arrival.
     last_fresh_ns: Option<u64>,
-    /// `(seq, stamp)` of the last fresh (or re-basing) frame.
+    /// `(seq, stamp)` of the last fresh (or re-basing) frame: the reference frame.
     last: Option<(u64, u64)>,
+    /// Autopilot time of the reference frame's arrival.
+    last_ref_ns: u64,
     /// Mission of the last fresh frame.
     mission: Option<u32>,
     /// Whether the stale condition held on the previous tick (for counting entries).
@@ -223,6 +263,7 @@ impl Failsafe {
             config,
             last_fresh_ns: None,
             last: None,
+            last_ref_ns: 0,
             mission: None,
             stale: false,
             stuck_run: 0,
@@ -240,19 +281,18 @@ impl Failsafe {
         let mut fresh = false;
         let mut new_mission = false;
         let first_frame = self.last_fresh_ns.is_none();
-        let c = &mut self.counters;
         match event {
             FrameEvent::Nothing => {}
             FrameEvent::CrcError => {
-                c.frames_crc += 1;
+                self.counters.frames_crc += 1;
                 self.decode_run = self.decode_run.saturating_add(1);
             }
             FrameEvent::Malformed => {
-                c.frames_malformed += 1;
+                self.counters.frames_malformed += 1;
                 self.decode_run = self.decode_run.saturating_add(1);
             }
             FrameEvent::Invalid => {
-                c.frames_invalid += 1;
+                self.counters.frames_invalid += 1;
                 self.decode_run = 0;
                 fault = fault.with(Reasons::INVALID_FRAME);
             }
@@ -262,50 +302,66 @@ impl Failsafe {
                 mission,
             } => {
                 self.decode_run = 0;
-                if self.mission.is_some_and(|m| m != mission) {
-                    new_mission = true;
-                    self.last = None;
-                }
-                match self.last {
-                    None => fresh = true,
-                    Some((ls, lt))
-                        if seq < ls && ls - seq <= self.config.reorder_window && stamp_ns <= lt =>
-                    {
-                        // Overtaken in flight: older than what the policy already saw.
-                        c.frames_out_of_order += 1;
+                if stamp_ns > MAX_STAMP_NS {
+                    // No working clock reads this: refused, the sequence untouched.
+                    self.counters.frames_invalid += 1;
+                    fault = fault.with(Reasons::INVALID_FRAME);
+                } else {
+                    if self.mission.is_some_and(|m| m != mission) {
+                        new_mission = true;
+                        self.last = None;
                     }
-                    Some((ls, lt)) if seq < ls || (seq > ls && stamp_ns < lt) => {
-                        c.frames_out_of_order += 1;
-                        fault = fault.with(Reasons::SEQ_BACKWARDS);
-                        self.last = Some((seq, stamp_ns));
-                        self.stuck_run = 0;
-                        self.stuck = false;
-                    }
-                    Some((ls, lt)) if seq == ls || stamp_ns == lt => {
-                        if seq == ls {
-                            c.frames_out_of_order += 1;
+                    let lead_limit = now_ns
+                        .saturating_sub(self.last_ref_ns)
+                        .saturating_add(self.config.max_stamp_lead_ns);
+                    match self.last {
+                        None => fresh = true,
+                        Some((ls, lt))
+                            if seq < ls
+                                && ls - seq <= self.config.reorder_window
+                                && stamp_ns <= lt =>
+                        {
+                            // Overtaken in flight: older than what the policy already saw.
+                            self.counters.frames_out_of_order += 1;
                         }
-                        self.stuck_run = self.stuck_run.saturating_add(1);
-                        if self.stuck_run >= self.config.stuck_frames {
-                            if !self.stuck {
-                                self.stuck = true;
-                                c.stuck_events += 1;
+                        Some((ls, lt)) if seq < ls || (seq > ls && stamp_ns < lt) => {
+                            self.counters.frames_out_of_order += 1;
+                            fault = fault.with(Reasons::SEQ_BACKWARDS);
+                            self.rebase(seq, stamp_ns, now_ns);
+                        }
+                        Some((ls, lt)) if seq == ls || stamp_ns == lt => {
+                            if seq == ls {
+                                self.counters.frames_out_of_order += 1;
                             }
-                            fault = fault.with(Reasons::SEQ_STUCK);
+                            self.stuck_run = self.stuck_run.saturating_add(1);
+                            if self.stuck_run >= self.config.stuck_frames {
+                                if !self.stuck {
+                                    self.stuck = true;
+                                    self.counters.stuck_events += 1;
+                                }
+                                fault = fault.with(Reasons::SEQ_STUCK);
+                            }
                         }
+                        // Both advance; the stamp must not outrun the autopilot's clock.
+                        Some((_, lt)) if stamp_ns - lt > lead_limit => {
+                            self.counters.frames_invalid += 1;
+                            fault = fault.with(Reasons::INVALID_FRAME);
+                            self.rebase(seq, stamp_ns, now_ns);
+                        }
+                        Some(_) => fresh = true,
                     }
-                    Some(_) => fresh = true,
-                }
-                if fresh {
-                    if let Some((ls, _)) = self.last {
-                        c.frames_missed += seq.saturating_sub(ls).saturating_sub(1);
+                    if fresh {
+                        if let Some((ls, _)) = self.last {
+                            // Saturating: a forged seq near u64::MAX must not overflow the count.
+                            let gap = seq.saturating_sub(ls).saturating_sub(1);
+                            self.counters.frames_missed =
+                                self.counters.frames_missed.saturating_add(gap);
+                        }
+                        self.mission = Some(mission);
+                        self.counters.frames_ok += 1;
+                        self.rebase(seq, stamp_ns, now_ns);
+                        self.last_fresh_ns = Some(now_ns);
                     }
-                    self.mission = Some(mission);
-                    c.frames_ok += 1;
-                    self.last = Some((seq, stamp_ns));
-                    self.last_fresh_ns = Some(now_ns);
-                    self.stuck_run = 0;
-                    self.stuck = false;
                 }
             }
         }
@@ -356,6 +412,48 @@ impl Failsafe {
             }
         } else {
             Verdict::Hold
+        }
+    }
+
+    /// Makes `(seq, stamp_ns)`, arrived at `now_ns`, the reference frame.
+    fn rebase(&mut self, seq: u64, stamp_ns: u64, now_ns: u64) {
+        self.last = Some((seq, stamp_ns));
+        self.last_ref_ns = now_ns;
+        self.stuck_run = 0;
+        self.stuck = false;
+    }
+
+    /// The autopilot time at which the frame schedule judges a frame stamped `stamp_ns`
+    /// of `mission`, the previous tick having been at `prev_tick_ns`: the frames are the
+    /// clock there, within the plausibility limits (see *Timestamp plausibility*). The
+    /// first frame, and the first of a new mission, set the clock to their stamp. A later
+    /// one advances it from the reference frame's arrival by as much as its stamp
+    /// advanced over that frame's, and never moves it back: a frame whose stamp does not
+    /// advance (late, repeated, restarted), and one that [`on_frame`](Self::on_frame)
+    /// will refuse for its stamp, leave the clock where the previous tick put it, so no
+    /// frame can wind the clock back behind the last fresh frame's arrival and hold off
+    /// the stale timeout.
+    pub fn arrival_time(&self, prev_tick_ns: u64, stamp_ns: u64, mission: u32) -> u64 {
+        if stamp_ns > MAX_STAMP_NS {
+            return prev_tick_ns;
+        }
+        let Some((_, lt)) = self.last else {
+            return stamp_ns;
+        };
+        if self.mission != Some(mission) {
+            return stamp_ns;
+        }
+        if stamp_ns <= lt {
+            return prev_tick_ns;
+        }
+        let lead = stamp_ns - lt;
+        let limit = prev_tick_ns
+            .saturating_sub(self.last_ref_ns)
+            .saturating_add(self.config.max_stamp_lead_ns);
+        if lead <= limit {
+            self.last_ref_ns.saturating_add(lead).max(prev_tick_ns)
+        } else {
+            prev_tick_ns
         }
     }
 
@@ -774,6 +872,164 @@ mod tests {
         let mut fs = started();
         assert_eq!(shape(fs.on_frame(2 * T, Nothing)), V::H);
         assert_eq!(shape(fs.on_frame(0, fr(5))), V::R);
+    }
+
+    fn at(seq: u64, stamp_ns: u64) -> FrameEvent {
+        FrameEvent::Frame {
+            seq,
+            stamp_ns,
+            mission: 0,
+        }
+    }
+
+    /// Issue 19, item 1: a stamp no working clock reads is refused, and the sequence it
+    /// claims is not taken up: the stream goes on from the last good frame.
+    #[test]
+    fn a_stamp_beyond_max_stamp_is_refused_and_the_silence_after_it_goes_stale() {
+        let mut fs = started();
+        let inv = Reasons::INVALID_FRAME;
+        run(
+            &mut fs,
+            &[
+                (5, at(5, u64::MAX - 1), V::F(inv)),
+                (6, Nothing, V::F(or(inv, REC))),
+                (7, Nothing, V::F(or(inv, REC))),
+                // 8 - 4 = 4 ticks since the last fresh frame: stale, and counted.
+                (8, Nothing, V::F(or(inv, STALE))),
+            ],
+        );
+        let c = fs.counters();
+        assert_eq!((c.frames_invalid, c.stale_events, c.frames_ok), (1, 1, 4));
+        // Frames 5.. resume from the last good frame (seq 4), not from the refused one.
+        warm_up(&mut fs, 9, 5, or(inv, STALE));
+        assert_eq!(fs.counters().frames_out_of_order, 0);
+    }
+
+    /// Issue 19, item 1: a stamp may not run ahead of the previous frame's by more than
+    /// the local clock advanced plus `max_stamp_lead_ns`; such a frame is refused and
+    /// re-bases the sequence, so a source whose clock really stepped recovers.
+    #[test]
+    fn a_stamp_running_ahead_of_the_local_clock_is_refused_and_rebases() {
+        let mut fs = started();
+        let lead = fs.config().max_stamp_lead_ns;
+        let inv = Reasons::INVALID_FRAME;
+        // One tick of local time, one tick plus the whole allowance of stamp: accepted.
+        run(&mut fs, &[(5, at(5, 5 * T + lead), V::R)]);
+        // One nanosecond more than the allowance: refused.
+        run(&mut fs, &[(6, at(6, 6 * T + 2 * lead + 1), V::F(inv))]);
+        assert_eq!(fs.counters().frames_invalid, 1);
+        // The stepped source carries on from its new stamps and recovers the vessel.
+        let stepped = |k: u64| at(6 + k, (6 + k) * T + 2 * lead + 1);
+        run(
+            &mut fs,
+            &[
+                (7, stepped(1), V::F(or(inv, REC))),
+                (8, stepped(2), V::F(or(inv, REC))),
+                (9, stepped(3), V::F(or(inv, REC))),
+                (10, stepped(4), V::RR),
+            ],
+        );
+        // A long gap on the local clock allows a long lead: the source's clock ran on
+        // too. (No tick ran in between, so nothing went stale.)
+        run(&mut fs, &[(200, at(11, 200 * T + 2 * lead + 1), V::R)]);
+        assert_eq!(fs.counters().frames_invalid, 1);
+    }
+
+    #[test]
+    fn arrival_time_follows_plausible_stamps_and_never_winds_the_clock_back() {
+        let mut fs = Failsafe::new(FailsafeConfig::default());
+        let lead = fs.config().max_stamp_lead_ns;
+        // The first frame sets the clock, whatever its origin (below the limit).
+        assert_eq!(fs.arrival_time(0, 7_000 * T, 0), 7_000 * T);
+        assert_eq!(fs.arrival_time(0, MAX_STAMP_NS + 1, 0), 0);
+        fs.on_frame(7_000 * T, at(1, 7_000 * T));
+        // Advancing stamps advance it.
+        assert_eq!(fs.arrival_time(7_000 * T, 7_001 * T, 0), 7_001 * T);
+        // Too far ahead: the clock stays.
+        assert_eq!(
+            fs.arrival_time(7_000 * T, 7_000 * T + lead + 1, 0),
+            7_000 * T
+        );
+        // After a watchdog advance of 10 ticks, a lead of that much more is plausible.
+        assert_eq!(
+            fs.arrival_time(7_010 * T, 7_010 * T + lead, 0),
+            7_010 * T + lead
+        );
+        // A stamp behind the reference (late, repeated, restarted) leaves the clock.
+        assert_eq!(fs.arrival_time(7_003 * T, 0, 0), 7_003 * T);
+        assert_eq!(fs.arrival_time(7_003 * T, 7_000 * T, 0), 7_003 * T);
+        // A source slower than the watchdog does not move it back either.
+        assert_eq!(fs.arrival_time(7_005 * T, 7_001 * T, 0), 7_005 * T);
+        // A new mission starts its own clock.
+        assert_eq!(fs.arrival_time(7_003 * T, 2 * T, 1), 2 * T);
+    }
+
+    /// A small seeded generator (SplitMix64) for the property below.
+    struct Mix(u64);
+
+    impl Mix {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+    }
+
+    /// Issue 19, item 1, as a property of the frame schedule: whatever frames came
+    /// before (stamps and sequence numbers anywhere in their range, repeats, restarts,
+    /// missions), once they stop, the watchdog's ticks reach a stale failsafe within the
+    /// stale timeout plus one tick.
+    #[test]
+    fn no_history_of_frames_holds_off_the_stale_timeout_on_the_frame_schedule() {
+        let cfg = FailsafeConfig::default();
+        let ticks_to_stale = cfg.stale_timeout_ns / T + 1;
+        let mut rng = Mix(19);
+        for case in 0..20_000 {
+            let mut fs = Failsafe::new(cfg);
+            let mut clock = 0u64;
+            let (mut seq, mut stamp, mut mission) = (1u64, 0u64, 0u32);
+            for _ in 0..(rng.next() % 24) {
+                match rng.next() % 8 {
+                    0 => seq = rng.next(),
+                    1 => stamp = rng.next(),
+                    2 => stamp = u64::MAX - rng.next() % 4,
+                    3 => stamp = MAX_STAMP_NS - rng.next() % (4 * T),
+                    4 => mission = (rng.next() % 3) as u32,
+                    5 => seq = seq.saturating_sub(rng.next() % 12),
+                    _ => {
+                        seq = seq.saturating_add(1);
+                        stamp = stamp.saturating_add(T);
+                    }
+                }
+                let event = FrameEvent::Frame {
+                    seq,
+                    stamp_ns: stamp,
+                    mission,
+                };
+                clock = fs.arrival_time(clock, stamp, mission);
+                fs.on_frame(clock, event);
+                if rng.next().is_multiple_of(4) {
+                    clock = clock.saturating_add(T);
+                    fs.on_frame(clock, Nothing);
+                }
+            }
+            let mut stale_after = None;
+            for k in 1..=ticks_to_stale {
+                clock = clock.saturating_add(T);
+                if let Verdict::Failsafe(r) = fs.on_frame(clock, Nothing)
+                    && r.contains(STALE)
+                {
+                    stale_after = Some(k);
+                    break;
+                }
+            }
+            assert!(
+                stale_after.is_some(),
+                "case {case}: not stale after {ticks_to_stale} silent ticks: {fs:?}"
+            );
+        }
     }
 
     #[test]

@@ -365,3 +365,68 @@ fn every_command_is_finite_and_valid_under_random_inputs() {
         assert!(c.validate().is_ok(), "tick {k}: {c:?}");
     }
 }
+
+/// Issue 19, item 1: one valid frame stamped `u64::MAX - 1` on the frame schedule used
+/// to move the autopilot's clock to the end of its range, where the watchdog's ticks
+/// saturated: the silence that followed never went stale and the last command was
+/// repeated forever. The frame must be refused, and the silence must go stale within
+/// the stale timeout, counted as a stale event.
+#[test]
+fn a_frame_stamped_near_u64_max_cannot_switch_off_the_stale_watchdog() {
+    let mut ap = straight_pilot();
+    for s in 1..=4 {
+        let c = ap.tick_on_arrival(&bytes(&open_water(s, 2.0)));
+        assert_eq!(c.mode, Mode::Autonomous, "frame {s}");
+    }
+    let mut bogus = open_water(5, 2.0);
+    bogus.stamp_ns = u64::MAX - 1;
+    let c = ap.tick_on_arrival(&bytes(&bogus));
+    assert_eq!(
+        c.mode,
+        Mode::Failsafe,
+        "an implausible stamp is refused: {c:?}"
+    );
+    assert!(c.reasons.contains(Reasons::INVALID_FRAME), "{c:?}");
+    assert!(
+        c.stamp_ns < 10 * T,
+        "the frame did not move the clock: {c:?}"
+    );
+    // Silence: the watchdog ticks every tick period. Within the stale timeout (3 ticks
+    // after the last good frame) the vessel is stale, and it stays so.
+    let mut stale_at = None;
+    for k in 1..=20u64 {
+        let c = ap.tick_watchdog(T);
+        assert_eq!(c.mode, Mode::Failsafe, "watchdog tick {k}: {c:?}");
+        if stale_at.is_none() && c.reasons.contains(Reasons::STALE_SENSORS) {
+            stale_at = Some(k);
+        }
+    }
+    assert!(stale_at.is_some_and(|k| k <= 4), "stale at {stale_at:?}");
+    let s = ap.status();
+    assert_eq!((s.stale_events, s.frames_invalid), (1, 1), "{s:?}");
+}
+
+/// Issue 19, item 1, on the deadline schedule: a frame whose stamp runs far ahead of the
+/// previous frame's, by more than the autopilot's clock has advanced, is refused.
+#[test]
+fn a_stamp_far_ahead_of_the_local_clock_is_refused_on_the_deadline_schedule() {
+    let mut ap = straight_pilot();
+    feed_open(&mut ap, 0, 1, 4);
+    let mut ahead = open_water(5, 2.0);
+    ahead.stamp_ns = 5 * T + 3_600_000_000_000;
+    let c = ap.tick(4 * T, FrameInput::Bytes(&bytes(&ahead)));
+    assert_eq!(c.mode, Mode::Failsafe, "{c:?}");
+    assert!(c.reasons.contains(Reasons::INVALID_FRAME), "{c:?}");
+    assert_eq!(ap.status().frames_invalid, 1);
+    // The stream carries on: its next frame reads as backwards against the refused one
+    // (which re-based the sequence, as a source whose clock stepped would need), and
+    // the full recovery count after it releases the vessel.
+    let mut c = Command::default();
+    for k in 0..5 {
+        c = ap.tick(
+            (5 + k) * T,
+            FrameInput::Bytes(&bytes(&open_water(6 + k, 2.0))),
+        );
+    }
+    assert_eq!(c.mode, Mode::Autonomous, "{c:?}");
+}

@@ -4,6 +4,12 @@
 //! overtaken — so that the tick sees what it sees in port: tracks appearing and
 //! leaving, radar returns from hulls and quays, the boundary close on one side, and the
 //! shield engaging when the policy lets a target close in.
+//!
+//! The channel is endless, the coordinates are not: whenever the own vessel is more than
+//! [`RECENTRE_M`] from the origin along the channel, the whole scene (own vessel and
+//! every target) shifts back by that much. Everything the policy sees is relative
+//! (goal, tracks, radar, quays), so the frames' content is unchanged, and positions stay
+//! inside the frames' accepted envelope however long the bench runs.
 
 use portpilot_protocol::messages::{
     BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS,
@@ -15,6 +21,9 @@ use portpilot_protocol::{Command, TICK_PERIOD_S};
 const HALF_WIDTH: f32 = 80.0;
 /// Scripted vessels alive at once.
 const TARGETS: usize = 10;
+/// Distance along the channel after which the scene shifts back, m: far inside the
+/// frames' position envelope (`MAX_ABS_POSITION_M`, 100 km) with the goal 600 m ahead.
+const RECENTRE_M: f32 = 8192.0;
 
 #[derive(Clone, Copy, Default)]
 struct Target {
@@ -119,6 +128,14 @@ impl Scene {
         let (s, c) = o.psi.sin_cos();
         o.x += o.u * c * dt;
         o.y = (o.y + o.u * s * dt).clamp(-HALF_WIDTH + 2.0, HALF_WIDTH - 2.0);
+        if o.x.abs() > RECENTRE_M {
+            // A power of two: the shift is exact in f32 at these magnitudes.
+            let shift = RECENTRE_M.copysign(o.x);
+            o.x -= shift;
+            for t in &mut self.targets {
+                t.x -= shift;
+            }
+        }
         for i in 0..TARGETS {
             let t = &mut self.targets[i];
             t.x += t.vx * dt;
@@ -196,5 +213,38 @@ impl Scene {
             }
         }
         f
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use portpilot_protocol::Mode;
+
+    /// Issue 19, item 11: `bench --ticks 200000` stopped with "field `goal_x` is out of
+    /// range": the transit drifted past the frames' position envelope after about
+    /// 110 000 ticks. However long the scene runs, under a steady cruise or under
+    /// changing commands, every frame it makes is valid.
+    #[test]
+    fn the_bench_scene_stays_valid_however_long_it_runs() {
+        for seed in [1, 7] {
+            let mut scene = Scene::new(seed);
+            let mut cmd = Command {
+                surge_speed: 2.5,
+                mode: Mode::Autonomous,
+                ..Command::default()
+            };
+            let mut max_x = 0.0f32;
+            for k in 0..300_000u64 {
+                // Mostly straight ahead, with a slow weave.
+                cmd.yaw_rate = if k % 400 < 40 { 0.05 } else { 0.0 };
+                let f = scene.step(&cmd);
+                if let Err(e) = f.validate() {
+                    panic!("seed {seed}, tick {k}: {e:?} in {f:?}");
+                }
+                max_x = max_x.max(f.own.x.abs());
+            }
+            assert!(max_x <= RECENTRE_M + 10.0, "{max_x}");
+        }
     }
 }

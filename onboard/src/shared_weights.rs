@@ -4,30 +4,40 @@
 //! running the same policy. Each packs its own copy of the weights (about 0.7 MB for
 //! the default network), so at 10 Hz every tick finds its copy evicted by the other
 //! processes and reads it back from the last-level cache. Caches are tagged by physical
-//! address: if the processes map one file instead, the ticks that share a core share one
-//! cached copy. [`share`] does that:
+//! address: if the processes map one copy instead, the ticks that share a core share one
+//! cached copy. [`share`] does that, and no process can change or shrink that copy:
 //!
-//! 1. the packed floats are written, once per host, to
-//!    `DIR/portpilot-weights-<FNV-1a 64 of the bytes>-<byte length>.f32` (written to a
-//!    private temporary name, then hard-linked into place, so a reader never sees a
-//!    partial file and the first writer's file stays);
-//! 2. the file is opened read-only and must be a regular file owned by this user and
-//!    writable by nobody else, with the expected length;
-//! 3. it is mapped read-only and shared, and its floats replace the network's own only if
-//!    they are the same bit for bit ([`crate::lstm::Network::share_packed`]), so sharing
-//!    can never change an output: the determinism contract holds either way.
+//! 1. the first autopilot writes the packed floats into a **sealed memory file**
+//!    (`memfd_create` with `F_SEAL_WRITE | F_SEAL_SHRINK | F_SEAL_GROW | F_SEAL_SEAL`):
+//!    from then on nobody, its creator included, can write, truncate, grow it or lift
+//!    the seals. It publishes it as `DIR/portpilot-weights-<FNV-1a 64 of the bytes>-<byte
+//!    length>.f32`, a symbolic link to its own `/proc/<pid>/fd/<n>` (made under a
+//!    private name and renamed into place, which also replaces a link left by an
+//!    autopilot that has exited);
+//! 2. a later autopilot opens that link read-only and uses only a memory file owned by
+//!    this user, carrying all four seals, of the expected length. A regular file there
+//!    (whose owner can always make it writable again, or truncate it under every
+//!    mapping, which kills the readers with `SIGBUS`) is refused; a link that leads to
+//!    no such copy (its publisher has exited) is replaced by this autopilot's own
+//!    publication;
+//! 3. the file is mapped read-only and shared, and its floats replace the network's own
+//!    only if they are the same bit for bit ([`crate::lstm::Network::share_packed`],
+//!    else the autopilot publishes its own copy): checked once at attach, and immutable
+//!    afterwards by the seals, so sharing can never change an output and the
+//!    determinism contract holds either way.
 //!
 //! Every failure is an error that names the step and leaves the autopilot on its own
-//! copy. `DIR` should be a memory file system (`/dev/shm`); the files are not removed
-//! (one per policy, the size of its weights), unless the caller owns the directory.
+//! copy. `DIR` holds only links; the memory goes with the last process that maps it.
 
-#![allow(unsafe_code)] // std has no memory-mapping API: mmap, munmap and fstat
+#![allow(unsafe_code)] // std has no memory-mapping or sealing API: memfd_create, fcntl, mmap, munmap
 
 use std::fmt;
 use std::io::Write;
-use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::autopilot::Autopilot;
 use crate::lstm::PackedWeights;
@@ -65,15 +75,19 @@ impl fmt::Display for ShareError {
 
 impl std::error::Error for ShareError {}
 
-/// A read-only shared mapping of a weights file.
+/// A read-only shared mapping of a sealed weights file.
 #[derive(Debug)]
 pub struct MappedWeights {
     ptr: *const f32,
     floats: usize,
+    /// The publisher's descriptor, kept open while it maps the file, so that its
+    /// `/proc/<pid>/fd/<n>` link stays valid for the autopilots that attach later.
+    _published: Option<OwnedFd>,
 }
 
-// SAFETY: the mapping is read-only (`PROT_READ`) for its whole life and unmapped only on
-// drop, so references to its floats may be shared and sent between threads.
+// SAFETY: the mapping is read-only (`PROT_READ`) for its whole life, of a file sealed
+// against writes and size changes, and unmapped only on drop, so references to its
+// floats may be shared and sent between threads.
 unsafe impl Send for MappedWeights {}
 // SAFETY: as above.
 unsafe impl Sync for MappedWeights {}
@@ -81,7 +95,8 @@ unsafe impl Sync for MappedWeights {}
 impl PackedWeights for MappedWeights {
     fn floats(&self) -> &[f32] {
         // SAFETY: `ptr` is a live, page-aligned mapping of `floats` f32s (checked at
-        // construction), read-only and unmapped only in `drop`.
+        // construction), read-only, of a file that cannot shrink, and unmapped only in
+        // `drop`.
         unsafe { std::slice::from_raw_parts(self.ptr, self.floats) }
     }
 }
@@ -104,7 +119,7 @@ fn fnv1a64(bytes: &[u8]) -> u64 {
     })
 }
 
-/// The file name for these floats in `dir`.
+/// The link name for these floats in `dir`.
 pub fn path_for(dir: &Path, floats: &[f32]) -> PathBuf {
     path_for_bytes(dir, &to_bytes(floats))
 }
@@ -121,52 +136,45 @@ fn to_bytes(floats: &[f32]) -> Vec<u8> {
     floats.iter().flat_map(|f| f.to_ne_bytes()).collect()
 }
 
-/// Makes sure `path` holds `bytes`, written by this process if it does not exist yet.
-fn publish(path: &Path, bytes: &[u8]) -> Result<(), ShareError> {
-    if path.exists() {
-        return Ok(());
-    }
-    let tmp = path.with_extension(format!("{}.tmp", std::process::id()));
+/// The seals a shared weights file must carry.
+const SEALS: libc::c_int =
+    libc::F_SEAL_WRITE | libc::F_SEAL_SHRINK | libc::F_SEAL_GROW | libc::F_SEAL_SEAL;
+
+/// A new memory file holding `bytes`, sealed with [`SEALS`].
+fn sealed_memfd(path: &Path, bytes: &[u8]) -> Result<OwnedFd, ShareError> {
     let err = |e| ShareError::Write(path.to_path_buf(), e);
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(0o444)
-        .open(&tmp)
-        .map_err(err)?;
-    let written = f.write_all(bytes);
-    drop(f);
-    // A hard link never replaces an existing file: the first writer's file stays, and
-    // no reader can see it before it is complete.
-    let linked = written.and_then(|()| match std::fs::hard_link(&tmp, path) {
-        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
-        r => r,
-    });
-    let _ = std::fs::remove_file(&tmp);
-    linked.map_err(err)
+    let name = std::ffi::CString::new("portpilot-weights")
+        .map_err(|_| err(std::io::Error::other("bad memfd name")))?;
+    // SAFETY: a valid NUL-terminated name; the result is checked.
+    let fd =
+        unsafe { libc::memfd_create(name.as_ptr(), libc::MFD_CLOEXEC | libc::MFD_ALLOW_SEALING) };
+    if fd < 0 {
+        return Err(err(std::io::Error::last_os_error()));
+    }
+    // SAFETY: `fd` is a fresh descriptor that nothing else owns.
+    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+    let mut f = std::fs::File::from(fd);
+    f.write_all(bytes).map_err(err)?;
+    // SAFETY: fcntl on an open descriptor with an integer argument; checked.
+    if unsafe { libc::fcntl(f.as_raw_fd(), libc::F_ADD_SEALS, SEALS) } != 0 {
+        return Err(err(std::io::Error::last_os_error()));
+    }
+    Ok(OwnedFd::from(f))
 }
 
-/// Maps `path`, which must hold exactly `len` bytes, after the ownership checks.
-fn map(path: &Path, len: usize) -> Result<MappedWeights, ShareError> {
-    let f = std::fs::File::open(path).map_err(|e| ShareError::Open(path.to_path_buf(), e))?;
-    let meta = f
-        .metadata()
-        .map_err(|e| ShareError::Open(path.to_path_buf(), e))?;
-    let refuse = |why| Err(ShareError::Unsafe(path.to_path_buf(), why));
-    if !meta.is_file() {
-        return refuse("not a regular file");
+/// The seals `fd` carries (an error for a file that supports none: not a memory file).
+fn seals_of(fd: &impl AsRawFd) -> std::io::Result<libc::c_int> {
+    // SAFETY: fcntl on an open descriptor, no argument; checked.
+    let s = unsafe { libc::fcntl(fd.as_raw_fd(), libc::F_GET_SEALS) };
+    if s < 0 {
+        Err(std::io::Error::last_os_error())
+    } else {
+        Ok(s)
     }
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    if meta.uid() != unsafe { libc::geteuid() } {
-        return refuse("owned by another user");
-    }
-    if meta.mode() & 0o222 != 0 {
-        return refuse("writable");
-    }
-    if meta.len() != len as u64 || len == 0 || !len.is_multiple_of(size_of::<f32>()) {
-        return refuse("wrong length");
-    }
-    use std::os::fd::AsRawFd;
+}
+
+/// Maps `len` bytes of `fd` read-only and shared.
+fn map_fd(path: &Path, fd: &impl AsRawFd, len: usize) -> Result<MappedWeights, ShareError> {
     // SAFETY: a fresh read-only shared mapping of an open file; the result is checked.
     let ptr = unsafe {
         libc::mmap(
@@ -174,7 +182,7 @@ fn map(path: &Path, len: usize) -> Result<MappedWeights, ShareError> {
             len,
             libc::PROT_READ,
             libc::MAP_SHARED,
-            f.as_raw_fd(),
+            fd.as_raw_fd(),
             0,
         )
     };
@@ -184,15 +192,77 @@ fn map(path: &Path, len: usize) -> Result<MappedWeights, ShareError> {
             std::io::Error::last_os_error(),
         ));
     }
-    // The mapping stays valid after the descriptor is closed (when `f` drops).
+    // The mapping stays valid after the descriptor is closed.
     Ok(MappedWeights {
         ptr: ptr.cast_const().cast(),
         floats: len / size_of::<f32>(),
+        _published: None,
     })
 }
 
-/// Shares `autopilot`'s packed weights through a file in `dir` (see the module docs);
-/// the file's path.
+/// Opens the published file at `path` and maps it after the checks of step 2. `None`
+/// when nothing is there, or a link that leads to no usable copy: its publisher has
+/// exited (the link dangles, or its descriptor number now names another file). Anything
+/// else at `path` that is not a sealed copy is refused.
+fn attach(path: &Path, len: usize) -> Result<Option<MappedWeights>, ShareError> {
+    let link = match std::fs::symlink_metadata(path) {
+        Ok(m) => m.file_type().is_symlink(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(ShareError::Open(path.to_path_buf(), e)),
+    };
+    let f = match std::fs::File::open(path) {
+        Ok(f) => f,
+        Err(e) if link && e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(ShareError::Open(path.to_path_buf(), e)),
+    };
+    let meta = f
+        .metadata()
+        .map_err(|e| ShareError::Open(path.to_path_buf(), e))?;
+    let why = if !meta.is_file() {
+        Some("not a regular file")
+    } else if meta.uid() != {
+        // SAFETY: geteuid has no preconditions and cannot fail.
+        unsafe { libc::geteuid() }
+    } {
+        Some("owned by another user")
+    } else if !seals_of(&f).is_ok_and(|s| s & SEALS == SEALS) {
+        Some("not a sealed memory file (it could be changed or truncated)")
+    } else if meta.len() != len as u64 || len == 0 || !len.is_multiple_of(size_of::<f32>()) {
+        Some("wrong length")
+    } else {
+        None
+    };
+    match why {
+        None => map_fd(path, &f, len).map(Some),
+        Some(_) if link => Ok(None),
+        Some(why) => Err(ShareError::Unsafe(path.to_path_buf(), why)),
+    }
+}
+
+/// Writes `bytes` into a sealed memory file, maps it, and links it at `path`.
+fn publish(path: &Path, bytes: &[u8]) -> Result<MappedWeights, ShareError> {
+    let fd = sealed_memfd(path, bytes)?;
+    let err = |e| ShareError::Write(path.to_path_buf(), e);
+    let target = format!("/proc/{}/fd/{}", std::process::id(), fd.as_raw_fd());
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let tmp = path.with_extension(format!(
+        "{}.{}.link",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::os::unix::fs::symlink(&target, &tmp).map_err(err)?;
+    // Atomic: a reader sees the old link or the new one, never none.
+    if let Err(e) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(err(e));
+    }
+    let mut mapped = map_fd(path, &fd, bytes.len())?;
+    mapped._published = Some(fd);
+    Ok(mapped)
+}
+
+/// Shares `autopilot`'s packed weights through `dir` (see the module docs): attaches to
+/// the copy another autopilot published there, or publishes its own; the link's path.
 ///
 /// # Errors
 ///
@@ -201,8 +271,14 @@ pub fn share(autopilot: &mut Autopilot, dir: &Path) -> Result<PathBuf, ShareErro
     let floats = autopilot.network().packed();
     let bytes = to_bytes(floats);
     let path = path_for_bytes(dir, &bytes);
-    publish(&path, &bytes)?;
-    let mapped = map(&path, bytes.len())?;
+    if let Some(m) = attach(&path, bytes.len())? {
+        if autopilot.share_packed_weights(Arc::new(m)).is_ok() {
+            return Ok(path);
+        }
+        // A sealed copy of other weights under this name (a stale link whose descriptor
+        // number was reused, or a name collision): publish the right one in its place.
+    }
+    let mapped = publish(&path, &bytes)?;
     autopilot
         .share_packed_weights(Arc::new(mapped))
         .map_err(|_| ShareError::Mismatch(path.clone()))?;

@@ -184,7 +184,9 @@ struct SilArgs {
     no_shield: bool,
     /// Secure the SIL network: fresh per-vessel user/password credentials and an access
     /// list on the simulator (only vessel i's autopilot may command vessel i). The files
-    /// are written (mode 0600) to this directory.
+    /// are created afresh (mode 0600; never over an existing file or through a link) in
+    /// this directory, which is created (mode 0700) if absent and must otherwise be
+    /// yours and closed to others, and they are removed when the run ends.
     #[arg(long, value_name = "DIR")]
     secure: Option<PathBuf>,
     /// Zenoh's standard unicast transport (a transmit task per link, QoS priorities)

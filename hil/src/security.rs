@@ -36,6 +36,7 @@ use portpilot_protocol::keys::{self, Topic};
 use serde_json::{Value, json};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// The user name of vessel `v`'s autopilot.
 pub fn vessel_user(v: u32) -> String {
@@ -133,7 +134,9 @@ pub fn simulator_acl(vessels: u32) -> Value {
     })
 }
 
-/// The credentials and zenoh configuration files of one secured SIL run.
+/// The credentials and zenoh configuration files of one secured SIL run. They are
+/// removed when the last clone of this value is dropped (with the directory, if the run
+/// created it): credentials do not outlive their run.
 #[derive(Debug, Clone)]
 pub struct Security {
     /// Directory holding the files.
@@ -141,30 +144,104 @@ pub struct Security {
     /// Number of vessels.
     pub vessels: u32,
     passwords: Vec<String>,
+    created: Arc<Created>,
 }
 
+/// What a run wrote, removed on drop.
+#[derive(Debug, Default)]
+struct Created {
+    files: Mutex<Vec<PathBuf>>,
+    dir: Option<PathBuf>,
+}
+
+impl Drop for Created {
+    fn drop(&mut self) {
+        let files = self.files.get_mut().unwrap_or_else(PoisonError::into_inner);
+        for f in files.iter() {
+            let _ = std::fs::remove_file(f);
+        }
+        if let Some(d) = &self.dir {
+            // Only if empty: never remove what the run did not write.
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+}
+
+/// Creates `path` with mode 0600 and writes `text`. Refuses a path that already exists
+/// (`O_EXCL`: an existing file keeps its mode and contents, a planted one its owner) and
+/// never follows a symbolic link (`O_NOFOLLOW`, and `O_EXCL` refuses even a dangling one).
 fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
     use std::os::unix::fs::OpenOptionsExt;
     let mut f = std::fs::OpenOptions::new()
         .write(true)
-        .create(true)
-        .truncate(true)
+        .create_new(true)
+        .custom_flags(libc::O_NOFOLLOW)
         .mode(0o600)
         .open(path)
-        .with_context(|| format!("cannot create {}", path.display()))?;
+        .with_context(|| {
+            format!(
+                "cannot create {} (credential files are created afresh, never reused)",
+                path.display()
+            )
+        })?;
     f.write_all(text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    f.sync_all()
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// Makes `dir` ready for credentials: created with mode 0700 if absent (`true`), else
+/// accepted only as a real directory (no symbolic link) owned by this user that nobody
+/// else can enter.
+fn private_dir(dir: &Path) -> anyhow::Result<bool> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    match std::fs::DirBuilder::new().mode(0o700).create(dir) {
+        Ok(()) => return Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(e).with_context(|| format!("cannot create {}", dir.display())),
+    }
+    let meta = std::fs::symlink_metadata(dir)
+        .with_context(|| format!("cannot inspect {}", dir.display()))?;
+    anyhow::ensure!(
+        meta.file_type().is_dir(),
+        "{} is not a directory (a symbolic link is refused too)",
+        dir.display()
+    );
+    anyhow::ensure!(
+        meta.uid() == own_uid()?,
+        "{} belongs to another user",
+        dir.display()
+    );
+    anyhow::ensure!(
+        meta.mode() & 0o077 == 0,
+        "{} is open to other users (mode {:o}); use a directory only you can enter",
+        dir.display(),
+        meta.mode() & 0o777
+    );
+    Ok(false)
+}
+
+/// This process's effective user id: the owner of its `/proc/self` directory.
+fn own_uid() -> anyhow::Result<u32> {
+    use std::os::unix::fs::MetadataExt;
+    Ok(std::fs::metadata("/proc/self")
+        .context("cannot read /proc/self to learn this process's user")?
+        .uid())
+}
+
 impl Security {
-    /// Fresh credentials for `vessels` autopilots, written (mode 0600) to `dir`: the
-    /// simulator's dictionary and configuration, and one configuration per vessel.
+    /// Fresh credentials for `vessels` autopilots, written (mode 0600, each file created
+    /// afresh) to `dir`: the simulator's dictionary and configuration, and one
+    /// configuration per vessel. `dir` is created (mode 0700) if absent; an existing one
+    /// must be this user's and closed to others. Everything written is removed when the
+    /// returned value (its last clone) is dropped.
     ///
     /// # Errors
     ///
-    /// If a file cannot be written or no randomness is available.
+    /// If `dir` is unsafe, a file exists already or cannot be written, or no randomness
+    /// is available.
     pub fn generate(dir: &Path, vessels: u32) -> anyhow::Result<Self> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let made = private_dir(dir)?;
         let dir = dir
             .canonicalize()
             .with_context(|| format!("cannot resolve {}", dir.display()))?;
@@ -173,6 +250,10 @@ impl Security {
             .collect::<std::io::Result<Vec<_>>>()
             .context("no randomness for passwords")?;
         let s = Self {
+            created: Arc::new(Created {
+                files: Mutex::new(Vec::new()),
+                dir: made.then(|| dir.clone()),
+            }),
             dir,
             vessels,
             passwords,
@@ -180,7 +261,7 @@ impl Security {
         let dict: String = (0..vessels)
             .map(|v| format!("{}:{}\n", vessel_user(v), s.passwords[v as usize]))
             .collect();
-        write_private(&s.dictionary(), &dict)?;
+        s.write(&s.dictionary(), &dict)?;
         let sim = json!({
             "transport": { "auth": { "usrpwd": {
                 "dictionary_file": s.dictionary().display().to_string(),
@@ -188,14 +269,25 @@ impl Security {
             "scouting": { "gossip": { "enabled": false } },
             "access_control": simulator_acl(vessels),
         });
-        write_private(&s.simulator_config(), &serde_json::to_string_pretty(&sim)?)?;
+        s.write(&s.simulator_config(), &serde_json::to_string_pretty(&sim)?)?;
         for v in 0..vessels {
-            write_private(
+            s.write(
                 &s.vessel_config(v),
                 &serde_json::to_string_pretty(&s.vessel_json(v))?,
             )?;
         }
         Ok(s)
+    }
+
+    /// Writes one credential file and registers it for removal.
+    fn write(&self, path: &Path, text: &str) -> anyhow::Result<()> {
+        write_private(path, text)?;
+        self.created
+            .files
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .push(path.to_path_buf());
+        Ok(())
     }
 
     fn vessel_json(&self, v: u32) -> Value {
@@ -259,6 +351,88 @@ mod tests {
             .permissions()
             .mode();
         assert_eq!(mode & 0o777, 0o600);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn fresh(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("pp-sec-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// Issue 19, item 7: `write_private` set mode 0600 only on files it created, so an
+    /// existing file kept its mode (and got the passwords), and symbolic links were
+    /// followed. Existing paths are refused and nothing is written through them.
+    #[test]
+    fn a_planted_file_or_link_is_refused_and_nothing_is_written_through_it() {
+        use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+        let dir = fresh("planted");
+        std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
+        // A world-readable file where the dictionary goes.
+        let dict = dir.join("dictionary.txt");
+        std::fs::write(&dict, "").unwrap();
+        std::fs::set_permissions(&dict, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let e = format!("{:#}", Security::generate(&dir, 2).unwrap_err());
+        assert!(
+            e.contains("dictionary.txt") && e.contains("never reused"),
+            "{e}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(&dict).unwrap(),
+            "",
+            "nothing written"
+        );
+        // A link to a file elsewhere, and a dangling link.
+        std::fs::remove_file(&dict).unwrap();
+        let outside = fresh("outside-target");
+        std::fs::write(&outside, "").unwrap();
+        std::os::unix::fs::symlink(&outside, &dict).unwrap();
+        assert!(Security::generate(&dir, 2).is_err());
+        assert_eq!(std::fs::read_to_string(&outside).unwrap(), "");
+        std::fs::remove_file(&dict).unwrap();
+        std::os::unix::fs::symlink(dir.join("nowhere"), &dict).unwrap();
+        assert!(Security::generate(&dir, 2).is_err());
+        assert!(!dir.join("nowhere").exists());
+        let _ = std::fs::remove_file(&outside);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_directory_others_can_enter_or_a_link_to_one_is_refused() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = fresh("open");
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let e = format!("{:#}", Security::generate(&dir, 1).unwrap_err());
+        assert!(e.contains("open to other users"), "{e}");
+        let link = fresh("link");
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700)).unwrap();
+        std::os::unix::fs::symlink(&dir, &link).unwrap();
+        let e = format!("{:#}", Security::generate(&link, 1).unwrap_err());
+        assert!(e.contains("not a directory"), "{e}");
+        let _ = std::fs::remove_file(&link);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Issue 19, item 7: credential files outlived the run. They go when the last copy
+    /// of the run's `Security` does, with the directory the run created; a directory the
+    /// caller made stays (emptied of what the run wrote).
+    #[test]
+    fn the_credentials_are_removed_with_the_run() {
+        let dir = fresh("cleanup");
+        let s = Security::generate(&dir, 2).unwrap();
+        let copy = s.clone();
+        let files = [s.dictionary(), s.simulator_config(), s.vessel_config(1)];
+        drop(s);
+        assert!(files.iter().all(|f| f.exists()), "a clone still holds them");
+        drop(copy);
+        assert!(files.iter().all(|f| !f.exists()));
+        assert!(!dir.exists(), "the directory the run created is gone");
+        use std::os::unix::fs::DirBuilderExt;
+        std::fs::DirBuilder::new().mode(0o700).create(&dir).unwrap();
+        drop(Security::generate(&dir, 1).unwrap());
+        assert!(dir.exists(), "the caller's directory stays");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -318,11 +318,23 @@ fn a_python_zenoh_peer_sends_frames_and_receives_commands() {
         .status()
         .is_ok_and(|s| s.success());
     if !have {
+        let forced = [
+            "PORTPILOT_REQUIRE_PYTHON_ZENOH",
+            "PORTPILOT_REQUIRE_INTEROP",
+        ]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty() && x != "0"));
         assert!(
-            std::env::var_os("PORTPILOT_REQUIRE_PYTHON_ZENOH").is_none(),
+            !forced,
             "python3 with the PyPI eclipse-zenoh package is required here"
         );
-        eprintln!("skipped: pip install eclipse-zenoh==1.10.*");
+        // Past libtest's output capture, so `cargo test` shows it.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED a_python_zenoh_peer_sends_frames_and_receives_commands: pip install \
+             eclipse-zenoh==1.10.* (set PORTPILOT_REQUIRE_PYTHON_ZENOH=1 to make this a failure)"
+        );
         return;
     }
     let vessel = 5;
@@ -389,4 +401,100 @@ fn a_python_zenoh_peer_sends_frames_and_receives_commands() {
         "the last frame was answered"
     );
     assert_eq!(fin["frames_ok"], n, "{fin}");
+}
+
+/// Issue 19, item 7: `run --password` put the password on the command line, where every
+/// user of the computer reads it (`ps`, `/proc/<pid>/cmdline`). The option is gone; the
+/// password comes from a file or the environment, and an authenticated link still
+/// comes up with it.
+#[test]
+fn the_zenoh_password_never_appears_on_the_command_line() {
+    let refused = Process::new(BIN)
+        .args(["run", "--vessel", "0", "--policy", "p", "--user", "vessel0"])
+        .args(["--password", "s3cret"])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--password"));
+    let missing = Process::new(BIN)
+        .args(["run", "--vessel", "0", "--user", "vessel0"])
+        .arg("--policy")
+        .arg(policy())
+        .args(["--connect", "tcp/127.0.0.1:9"])
+        .env_remove("PORTPILOT_ZENOH_PASSWORD")
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(
+        String::from_utf8_lossy(&missing.stderr).contains("PORTPILOT_ZENOH_PASSWORD"),
+        "{}",
+        String::from_utf8_lossy(&missing.stderr)
+    );
+
+    // A listener that authenticates against a dictionary.
+    let dir = std::env::temp_dir().join(format!("pp-node-pw-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let secret = "e3b0c44298fc1c149afbf4c8996fb924";
+    let dict = dir.join("dictionary.txt");
+    std::fs::write(&dict, format!("vessel4:{secret}\n")).unwrap();
+    let pw_file = dir.join("password");
+    std::fs::write(&pw_file, format!("{secret}\n")).unwrap();
+    let (session, endpoint) = NetConfig::open_on_free_loopback_port(|ep| NetConfig {
+        credentials_file: Some(dict.clone()),
+        ..NetConfig::loopback_peer(Some(ep), vec![])
+    })
+    .unwrap();
+    let alive = Arc::new(Mutex::new(false));
+    let a = Arc::clone(&alive);
+    let _sub = session
+        .liveliness()
+        .declare_subscriber(keys::key(4, Topic::Alive))
+        .history(true)
+        .callback(move |x| *a.lock().unwrap() = x.kind() == zenoh::sample::SampleKind::Put)
+        .wait()
+        .unwrap();
+    for (how, file) in [("file", Some(&pw_file)), ("environment", None)] {
+        let mut c = Process::new(BIN);
+        c.args([
+            "run",
+            "--vessel",
+            "4",
+            "--connect",
+            &endpoint,
+            "--user",
+            "vessel4",
+        ])
+        .arg("--policy")
+        .arg(policy())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+        match file {
+            Some(f) => {
+                c.arg("--password-file").arg(f);
+                c.env_remove("PORTPILOT_ZENOH_PASSWORD");
+            }
+            None => {
+                c.env("PORTPILOT_ZENOH_PASSWORD", secret);
+            }
+        }
+        let child = c.spawn().unwrap();
+        let a = Arc::clone(&alive);
+        wait_for(
+            &format!("the authenticated link ({how})"),
+            Duration::from_secs(30),
+            || *a.lock().unwrap(),
+        );
+        let cmdline = std::fs::read(format!("/proc/{}/cmdline", child.id())).unwrap();
+        assert!(
+            !String::from_utf8_lossy(&cmdline).contains(secret),
+            "{how}: the password is on the command line"
+        );
+        sigterm_and_collect(child);
+        let a = Arc::clone(&alive);
+        wait_for("the token withdrawn", Duration::from_secs(10), || {
+            !*a.lock().unwrap()
+        });
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

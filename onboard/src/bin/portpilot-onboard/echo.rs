@@ -20,7 +20,7 @@ use crate::RunArgs;
 /// Answers frames until SIGINT/SIGTERM; prints `{"vessel", "echoed", "errors"}`.
 pub fn echo(args: &RunArgs) -> anyhow::Result<()> {
     let stop = Stop::on_signals().context("cannot install the signal handlers")?;
-    let session = args.net().open()?;
+    let session = args.net()?.open()?;
     let v = args.vessel;
     let publisher = session
         .declare_publisher(keys::key(v, Topic::Cmd))

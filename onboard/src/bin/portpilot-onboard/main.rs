@@ -102,12 +102,15 @@ pub struct RunArgs {
     /// Turn zenoh multicast scouting on.
     #[arg(long)]
     pub multicast: bool,
-    /// Zenoh user name (user/password authentication).
-    #[arg(long, requires = "password")]
+    /// Zenoh user name (user/password authentication). The password is never taken
+    /// from the command line (every user of the computer can read that): it comes from
+    /// `--password-file`, or else from the environment variable
+    /// `PORTPILOT_ZENOH_PASSWORD`.
+    #[arg(long)]
     pub user: Option<String>,
-    /// Zenoh password.
-    #[arg(long, requires = "user")]
-    pub password: Option<String>,
+    /// A file whose first line is the zenoh password (keep it mode 0600).
+    #[arg(long, requires = "user", value_name = "FILE")]
+    pub password_file: Option<PathBuf>,
     /// A zenoh configuration file (JSON5) applied before the options above.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
@@ -119,10 +122,11 @@ pub struct RunArgs {
     /// CAP_IPC_LOCK).
     #[arg(long, value_name = "PRIORITY")]
     pub realtime: Option<i32>,
-    /// Map the policy's packed weights from a file in this directory (a memory file
-    /// system such as /dev/shm) shared with every other autopilot of the host that runs
-    /// the same policy, so that their ticks read one cached copy; outputs are unchanged
-    /// (the mapping must equal the own copy bit for bit, or it is refused with a warning).
+    /// Map the policy's packed weights from one sealed memory file shared with every
+    /// other autopilot of the host that runs the same policy and names this directory,
+    /// which holds the link to it, so that their ticks read one cached copy; nobody can
+    /// write or truncate that copy, and outputs are unchanged (it must equal the own copy
+    /// bit for bit at attach, or it is refused with a warning).
     #[arg(long, value_name = "DIR")]
     pub share_weights: Option<PathBuf>,
     /// Let the policy command the vessel without the safety shield (comparisons only).
@@ -137,19 +141,44 @@ pub struct RunArgs {
     pub max_ticks: Option<u64>,
 }
 
+/// The environment variable `run` and `echo` read the zenoh password from when no
+/// `--password-file` is given.
+pub const PASSWORD_ENV: &str = "PORTPILOT_ZENOH_PASSWORD";
+
 impl RunArgs {
-    /// The zenoh settings these arguments describe.
-    pub fn net(&self) -> NetConfig {
-        NetConfig {
+    /// The zenoh settings these arguments describe, with the password read from
+    /// `--password-file` or [`PASSWORD_ENV`] when `--user` is given.
+    pub fn net(&self) -> anyhow::Result<NetConfig> {
+        let credentials = match &self.user {
+            None => None,
+            Some(user) => Some((user.clone(), self.password()?)),
+        };
+        Ok(NetConfig {
             connect: self.connect.clone(),
             listen: self.listen.clone(),
             client: self.client,
             multicast: self.multicast,
-            credentials: self.user.clone().zip(self.password.clone()),
+            credentials,
             credentials_file: None,
             config_file: self.zenoh_config.clone(),
             low_latency: self.low_latency,
-        }
+        })
+    }
+
+    fn password(&self) -> anyhow::Result<String> {
+        let pw = match &self.password_file {
+            Some(path) => std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read the password file {}", path.display()))?
+                .lines()
+                .next()
+                .unwrap_or("")
+                .to_string(),
+            None => std::env::var(PASSWORD_ENV).with_context(|| {
+                format!("--user needs a password: give --password-file or set {PASSWORD_ENV}")
+            })?,
+        };
+        anyhow::ensure!(!pw.is_empty(), "the zenoh password is empty");
+        Ok(pw)
     }
 }
 
@@ -179,11 +208,11 @@ pub struct BenchArgs {
     /// counts the ticks of all of them.
     #[arg(long, default_value_t = 1)]
     pub autopilots: usize,
-    /// Map the policy's packed weights from a file in this directory (a memory file
-    /// system such as /dev/shm) shared with every other autopilot of the host (and of
-    /// this bench) that runs the same policy, so that their ticks read one cached copy;
-    /// outputs are unchanged (the mapping must equal the own copy bit for bit, or it is
-    /// refused with a warning).
+    /// Map the policy's packed weights from one sealed memory file shared with every
+    /// other autopilot of the host (and of this bench) that runs the same policy and
+    /// names this directory, which holds the link to it, so that their ticks read one
+    /// cached copy; nobody can write or truncate that copy, and outputs are unchanged (it
+    /// must equal the own copy bit for bit at attach, or it is refused with a warning).
     #[arg(long, value_name = "DIR")]
     pub share_weights: Option<PathBuf>,
     /// Print one JSON object.

@@ -376,7 +376,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     share_weights(&mut ap, args.share_weights.as_deref());
     let stop = Stop::on_signals().context("cannot install the signal handlers")?;
 
-    let session = args.net().open()?;
+    let session = args.net()?.open()?;
     let v = args.vessel;
     let cmd_pub = session
         .declare_publisher(keys::key(v, Topic::Cmd))

@@ -58,6 +58,18 @@ use grid::{Grid, L_ALL, L_BOUNDARY, L_OBSTACLES};
 /// still crossed in blocks.
 pub const GRID_CELL_M: f64 = 64.0;
 
+/// Largest absolute coordinate (and size) of any map element, m: the sensor frames'
+/// position envelope (`portpilot_protocol::messages::MAX_ABS_POSITION_M`), since a
+/// vessel beyond it sends frames every autopilot refuses.
+pub const MAX_COORD_M: f64 = portpilot_protocol::messages::MAX_ABS_POSITION_M as f64;
+
+/// Most cells of a map's query grid: 2^21 (about 100 MB of grid; 90 km square at
+/// [`GRID_CELL_M`]). The built-in ports need about a thousand.
+pub const MAX_GRID_CELLS: u64 = 1 << 21;
+
+/// Most discs one obstacle `row` may expand to.
+pub const MAX_ROW_COUNT: u32 = 10_000;
+
 /// Names accepted by [`builtin`] (each file stem is accepted too).
 pub const BUILTIN_NAMES: [&str; 3] = ["los_angeles", "singapore", "rotterdam"];
 

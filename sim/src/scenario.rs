@@ -906,7 +906,10 @@ fn map_error_line(src: &str, e: &MapError) -> Option<usize> {
         | MapError::OutsideBounds { element }
         | MapError::OverlapsLand { element, .. }
         | MapError::DuplicateName { element }
-        | MapError::UnknownZone { element, .. } => element.as_str(),
+        | MapError::UnknownZone { element, .. }
+        | MapError::OutOfExtent { element, .. }
+        | MapError::TooMany { element, .. } => element.as_str(),
+        MapError::GridTooLarge { .. } => "bounds",
         MapError::Parse { .. } | MapError::UnknownBuiltin { .. } => return None,
     };
     let end = element

@@ -111,10 +111,20 @@ impl Map {
                 if !finite || !row.radius.is_finite() {
                     return Err(MapError::NonFinite { element: el });
                 }
+                within_extent(&el, row.from.iter().chain(&row.to).copied())?;
+                within_extent(&el, [row.radius])?;
                 if row.count == 0 {
                     return Err(MapError::BadSize {
                         element: el,
                         what: "count",
+                    });
+                }
+                if row.count > MAX_ROW_COUNT {
+                    return Err(MapError::TooMany {
+                        element: el,
+                        what: "count",
+                        given: u64::from(row.count),
+                        max: u64::from(MAX_ROW_COUNT),
                     });
                 }
                 if row.radius <= 0.0 {
@@ -204,6 +214,7 @@ impl Map {
             if !l.points.iter().flatten().all(|v| v.is_finite()) {
                 return Err(MapError::NonFinite { element: el });
             }
+            within_extent(&el, l.points.iter().flatten().copied())?;
             for (k, w) in l.points.windows(2).enumerate() {
                 if w[0] == w[1] {
                     return Err(MapError::RepeatedVertex {
@@ -241,7 +252,7 @@ impl Map {
                 Shape::Polygon(p) => polys.push(p.clone()),
             }
         }
-        let grid = Grid::build(&bounds, &land_polys, &polys, &circles, GRID_CELL_M);
+        let grid = Grid::build(&bounds, &land_polys, &polys, &circles, GRID_CELL_M)?;
 
         Ok(Map {
             name: spec.name.clone(),
@@ -281,6 +292,7 @@ fn polygon(el: &str, pts: &[[f64; 2]]) -> Result<Polygon, MapError> {
             element: el.to_string(),
         });
     }
+    within_extent(el, pts.iter().flatten().copied())?;
     if let Some(i) = (0..n).find(|&i| pts[i] == pts[(i + n - 1) % n]) {
         return Err(MapError::RepeatedVertex {
             element: el.to_string(),
@@ -326,12 +338,25 @@ fn collinear(pts: &[[f64; 2]]) -> bool {
         .all(|&p| geom::cross3(p0, far, p).abs() <= 1e-9 * scale)
 }
 
+/// Refuses any finite value beyond [`MAX_COORD_M`] in magnitude.
+fn within_extent(el: &str, vals: impl IntoIterator<Item = f64>) -> Result<(), MapError> {
+    match vals.into_iter().find(|v| v.abs() > MAX_COORD_M) {
+        Some(v) => Err(MapError::OutOfExtent {
+            element: el.to_string(),
+            value_m: v,
+            limit_m: MAX_COORD_M,
+        }),
+        None => Ok(()),
+    }
+}
+
 fn circle(el: &str, c: &CircleSpec) -> Result<Circle, MapError> {
     if !(c.x.is_finite() && c.y.is_finite() && c.radius.is_finite()) {
         return Err(MapError::NonFinite {
             element: el.to_string(),
         });
     }
+    within_extent(el, [c.x, c.y, c.radius])?;
     if c.radius <= 0.0 {
         return Err(MapError::BadRadius {
             element: el.to_string(),
@@ -352,6 +377,7 @@ fn rect(el: &str, r: &RectSpec) -> Result<Rect, MapError> {
             element: el.to_string(),
         });
     }
+    within_extent(el, [r.cx, r.cy, r.length, r.width])?;
     for (v, what) in [(r.length, "length"), (r.width, "width")] {
         if v <= 0.0 {
             return Err(MapError::BadSize {

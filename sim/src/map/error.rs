@@ -114,6 +114,38 @@ pub enum MapError {
         /// The zone name it refers to.
         zone: String,
     },
+    /// A coordinate or size lies beyond the extent a map may have
+    /// ([`MAX_COORD_M`](super::MAX_COORD_M) from the origin).
+    OutOfExtent {
+        /// The element.
+        element: String,
+        /// The largest absolute coordinate or size given, m.
+        value_m: f64,
+        /// The limit, m.
+        limit_m: f64,
+    },
+    /// An element asks for more parts than a map may hold.
+    TooMany {
+        /// The element.
+        element: String,
+        /// Which quantity (`count`).
+        what: &'static str,
+        /// How many were asked for.
+        given: u64,
+        /// The most accepted.
+        max: u64,
+    },
+    /// The map's query grid would need more cells than [`MAX_GRID_CELLS`](super::MAX_GRID_CELLS).
+    GridTooLarge {
+        /// Width of the area the grid covers, m.
+        width_m: f64,
+        /// Height of the area the grid covers, m.
+        height_m: f64,
+        /// Cells it would need (saturated at `u64::MAX`).
+        cells: u64,
+        /// The most cells accepted.
+        max_cells: u64,
+    },
 }
 
 impl fmt::Display for MapError {
@@ -185,6 +217,32 @@ impl fmt::Display for MapError {
             MapError::UnknownZone { element, zone } => {
                 write!(f, "{element}: no zone named {zone:?}")
             }
+            MapError::OutOfExtent {
+                element,
+                value_m,
+                limit_m,
+            } => write!(
+                f,
+                "{element}: coordinate or size {value_m} m is outside the accepted range [-{limit_m}, {limit_m}] m"
+            ),
+            MapError::TooMany {
+                element,
+                what,
+                given,
+                max,
+            } => write!(
+                f,
+                "{element}: {what} {given} is outside the accepted range [1, {max}]"
+            ),
+            MapError::GridTooLarge {
+                width_m,
+                height_m,
+                cells,
+                max_cells,
+            } => write!(
+                f,
+                "map extent {width_m:.0} m x {height_m:.0} m needs {cells} grid cells, more than the {max_cells} accepted"
+            ),
         }
     }
 }

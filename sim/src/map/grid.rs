@@ -27,6 +27,7 @@ use super::geom::{
     Aabb, Circle, Polygon, Seg, cross3, point_box_distance, ray_circle, ray_segment_parts,
     segment_meets_box,
 };
+use super::{MAX_GRID_CELLS, MapError};
 
 /// Padding of the cell boxes used to register primitives, m. Registration is
 /// conservative, so hits that round across a cell boundary are still found.
@@ -162,13 +163,18 @@ enum Class {
 
 impl Grid {
     /// Builds the grid over every primitive, with cells of `cell_size` metres.
+    ///
+    /// # Errors
+    ///
+    /// [`MapError::GridTooLarge`] if it would need more than [`MAX_GRID_CELLS`] cells
+    /// (checked before anything is allocated, the cell count without overflow).
     pub fn build(
         bounds: &Polygon,
         land: &[Polygon],
         polys: &[Polygon],
         circles: &[Circle],
         cell_size: f64,
-    ) -> Grid {
+    ) -> Result<Grid, MapError> {
         // Extent: everything, plus one cell of margin.
         let mut ext = bounds.aabb();
         for p in land.iter().chain(polys) {
@@ -182,8 +188,19 @@ impl Grid {
         let cs = cell_size;
         let x0 = ext.min_x - cs;
         let y0 = ext.min_y - cs;
-        let nx = ((ext.width() / cs).ceil() as usize + 2).max(1);
-        let ny = ((ext.height() / cs).ceil() as usize + 2).max(1);
+        // Cells per side as u64 (a float too large saturates), their product checked.
+        let side = |len: f64| ((len / cs).ceil() as u64).saturating_add(2).max(1);
+        let (sx, sy) = (side(ext.width()), side(ext.height()));
+        let cells = sx.checked_mul(sy).unwrap_or(u64::MAX);
+        if !(cs > 0.0 && cells <= MAX_GRID_CELLS) {
+            return Err(MapError::GridTooLarge {
+                width_m: ext.width(),
+                height_m: ext.height(),
+                cells,
+                max_cells: MAX_GRID_CELLS,
+            });
+        }
+        let (nx, ny) = (sx as usize, sy as usize);
         let n = nx * ny;
         let mut g = Grid {
             x0,
@@ -301,7 +318,7 @@ impl Grid {
             .iter()
             .map(|b| 0.5 * b.width().hypot(b.height()))
             .fold(0.0, f64::max);
-        g
+        Ok(g)
     }
 
     /// The box of cell `(ix, iy)`, padded by `pad` metres.

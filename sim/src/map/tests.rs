@@ -471,7 +471,7 @@ fn with_cell_size(m: &Map, cs: f64) -> Map {
         }
     }
     let mut out = m.clone();
-    out.grid = grid::Grid::build(m.bounds(), &land, &polys, &circles, cs);
+    out.grid = grid::Grid::build(m.bounds(), &land, &polys, &circles, cs).unwrap();
     out
 }
 

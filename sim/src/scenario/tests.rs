@@ -523,3 +523,37 @@ fn too_many_vessels() {
     };
     assert_eq!((count, max), (crate::MAX_VESSELS + 3, crate::MAX_VESSELS));
 }
+
+/// Issue 19, item 4: inline bounds of +-1e7 m made the grid allocate about 1e11 cells
+/// and abort the process. The map is refused with the element and the accepted range;
+/// a map inside the frames' envelope but too large for the grid is refused too.
+#[test]
+fn an_oversized_inline_map_is_refused_instead_of_aborting() {
+    let huge = base().replace(
+        "points = [[-300, -300], [300, -300], [300, 300], [-300, 300]]",
+        "points = [[-1e7, -1e7], [1e7, -1e7], [1e7, 1e7], [-1e7, 1e7]]",
+    );
+    let e = from_toml_str(&huge).unwrap_err().to_string();
+    assert!(
+        e.contains("bounds: coordinate or size -10000000 m is outside the accepted range [-100000, 100000] m"),
+        "{e}"
+    );
+    let wide = base().replace(
+        "points = [[-300, -300], [300, -300], [300, 300], [-300, 300]]",
+        "points = [[-99000, -99000], [99000, -99000], [99000, 99000], [-99000, 99000]]",
+    );
+    let e = from_toml_str(&wide).unwrap_err().to_string();
+    assert!(
+        e.contains("grid cells, more than the 2097152 accepted"),
+        "{e}"
+    );
+    let row = base().replace(
+        "circle = { x = 0, y = -150, radius = 1.0 }",
+        "row = { from = [-100, -150], to = [100, -150], count = 4000000000, radius = 0.01 }",
+    );
+    let e = from_toml_str(&row).unwrap_err().to_string();
+    assert!(
+        e.contains("count 4000000000 is outside the accepted range [1, 10000]"),
+        "{e}"
+    );
+}

@@ -17,6 +17,7 @@ pub mod scenario;
 pub mod sensing;
 pub mod stage;
 pub mod traffic;
+pub mod validate;
 pub mod vessel;
 pub mod world;
 

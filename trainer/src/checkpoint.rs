@@ -196,7 +196,11 @@ impl Checkpoint {
         if at != body.len() || nets.is_empty() {
             return Err(bad("data length"));
         }
-        Ok(Self { state, nets })
+        let ck = Self { state, nets };
+        if !ck.is_finite() {
+            return Err(bad("non-finite weights or optimiser state"));
+        }
+        Ok(ck)
     }
 }
 
@@ -232,8 +236,30 @@ pub fn list(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
-/// Saves a checkpoint and prunes all but the newest [`KEEP`].
+impl Checkpoint {
+    /// Whether every weight and optimiser moment is finite: a non-finite checkpoint
+    /// passes its CRC but can only train NaN, so it is never written nor resumed from.
+    pub fn is_finite(&self) -> bool {
+        self.nets.iter().all(|k| {
+            k.params
+                .iter()
+                .chain(&k.adam_m)
+                .chain(&k.adam_v)
+                .all(|x| x.is_finite())
+        })
+    }
+}
+
+/// Saves a checkpoint and prunes all but the newest [`KEEP`]. A non-finite checkpoint
+/// is refused (an `InvalidData` error) and nothing is pruned, so the last finite ones
+/// stay.
 pub fn save(dir: &Path, ck: &Checkpoint) -> std::io::Result<PathBuf> {
+    if !ck.is_finite() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "non-finite weights or optimiser state: checkpoint not written",
+        ));
+    }
     fs::create_dir_all(dir)?;
     let path = ckpt_path(dir, ck.state.updates);
     write_atomic(&path, &ck.to_bytes())?;
@@ -362,6 +388,39 @@ mod tests {
         assert_eq!(ck.state.updates, 2);
         assert_eq!(skipped, vec![newest]);
         assert!(p.to_string_lossy().contains("00000002"));
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    /// Issue 19, item 3: NaN weights pass the CRC, and with two checkpoints kept two NaN
+    /// saves used to prune the last good ones. A non-finite checkpoint is neither
+    /// written (nothing is pruned) nor resumed from.
+    #[test]
+    fn a_non_finite_checkpoint_is_never_written_and_never_resumed_from() {
+        let dir = std::env::temp_dir().join(format!("portpilot-ckpt-nan-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&dir);
+        save(&dir, &sample(1)).unwrap();
+        save(&dir, &sample(2)).unwrap();
+        for (k, poison) in [f32::NAN, f32::INFINITY].into_iter().enumerate() {
+            let mut bad = sample(3 + k as u64);
+            bad.nets[0].adam_v[k] = poison;
+            let e = save(&dir, &bad).unwrap_err();
+            assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        }
+        let kept: Vec<String> = list(&dir)
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            kept,
+            ["checkpoint-00000002.ppck", "checkpoint-00000001.ppck"]
+        );
+        // A NaN checkpoint written by an older build is skipped on resume.
+        let mut bad = sample(9);
+        bad.nets[0].params[1] = f32::NAN;
+        fs::write(dir.join("checkpoint-00000009.ppck"), bad.to_bytes()).unwrap();
+        let mut skipped = 0;
+        let (_, ck) = load_latest(&dir, |_, _| skipped += 1).unwrap();
+        assert_eq!((ck.state.updates, skipped), (2, 1));
         let _ = fs::remove_dir_all(&dir);
     }
 }

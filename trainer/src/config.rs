@@ -3,7 +3,14 @@
 //! clip 0.2, LSTM hidden 128, 8 parallel environments, 5 M steps), loadable from TOML.
 
 use portpilot_sim::reward::RewardConfig;
+use portpilot_sim::validate::{Interval, InvalidSetting, int, not_one_of, real};
 use serde::{Deserialize, Serialize};
+
+/// Most agent steps a run may ask for (10^12: 200 000 times the paper's budget).
+pub const MAX_TOTAL_STEPS: u64 = 1_000_000_000_000;
+
+/// Most agent steps one rollout may hold (its buffers take about 0.5 KB per step).
+pub const MAX_BUFFER_STEPS: u64 = 1 << 24;
 
 /// Which algorithm a run trains (the proposed method and the comparison variants).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -167,53 +174,97 @@ impl TrainConfig {
         Ok(cfg)
     }
 
-    /// Checks ranges and consistency.
+    /// Checks every field against its accepted range (the message names the field, its
+    /// value and the range), the consistency of the sizes, and every stage the run will
+    /// train on (its sensor model included).
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let bad = |m: &str| Err(ConfigError(m.to_string()));
-        if self.n_envs == 0 || self.threads == 0 || self.epochs == 0 {
-            return bad("n_envs, threads and epochs must be at least 1");
+        self.check()
+            .map_err(|e| ConfigError(format!("config: {e}")))
+    }
+
+    fn check(&self) -> Result<(), InvalidSetting> {
+        use portpilot_protocol::policy::MAX_WIDTH;
+        let w = u64::from(MAX_WIDTH);
+        int("total_steps", self.total_steps, 0, MAX_TOTAL_STEPS)?;
+        int("n_envs", self.n_envs, 1, 1024)?;
+        int("threads", self.threads, 1, 256)?;
+        int("epochs", self.epochs, 1, 1000)?;
+        int("seq_len", self.seq_len, 1, 4096)?;
+        int("batch_size", self.batch_size, self.seq_len as u64, 1 << 24)?;
+        int(
+            "buffer_size",
+            self.buffer_size,
+            self.batch_size as u64,
+            MAX_BUFFER_STEPS,
+        )?;
+        real(
+            "learning_rate",
+            self.learning_rate,
+            Interval::above(0.0, 1.0),
+        )?;
+        real("gamma", self.gamma, Interval::closed(0.0, 1.0))?;
+        real("gae_lambda", self.gae_lambda, Interval::closed(0.0, 1.0))?;
+        real("clip", self.clip, Interval::above(0.0, 1.0))?;
+        real("vf_coef", self.vf_coef, Interval::closed(0.0, 1000.0))?;
+        real("ent_coef", self.ent_coef, Interval::closed(0.0, 1.0))?;
+        real(
+            "max_grad_norm",
+            self.max_grad_norm,
+            Interval::above(0.0, 1e6),
+        )?;
+        int("hidden", self.hidden, 1, w)?;
+        int("encoder", self.encoder, 0, w)?;
+        int("fc[0]", self.fc[0], 1, w)?;
+        int("fc[1]", self.fc[1], 1, w)?;
+        real(
+            "init_log_std",
+            self.init_log_std,
+            Interval::closed(-10.0, 2.0),
+        )?;
+        real(
+            "advance_success",
+            self.advance_success,
+            Interval::closed(0.0, 1.0),
+        )?;
+        int("advance_window", self.advance_window, 1, 1_000_000)?;
+        for (k, &b) in self.stage_episode_budget.iter().enumerate() {
+            int(&format!("stage_episode_budget[{k}]"), b, 1, 1 << 40)?;
         }
-        if self.seq_len == 0 || self.batch_size < self.seq_len {
-            return bad("batch_size must hold at least one sequence of seq_len steps");
-        }
-        if self.buffer_size < self.batch_size {
-            return bad("buffer_size must be at least batch_size");
-        }
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad("learning_rate must be positive");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
-            return bad("gamma and gae_lambda must be in [0, 1]");
-        }
-        if self.hidden == 0 || self.fc.contains(&0) {
-            return bad("hidden and fc widths must be positive");
-        }
-        if !(0.0..=1.0).contains(&self.advance_success) || self.advance_window == 0 {
-            return bad("advance_success must be in [0, 1] and advance_window positive");
-        }
-        if !(0.0..1.0).contains(&self.rehearsal) {
-            return bad("rehearsal must be in [0, 1)");
-        }
+        real("rehearsal", self.rehearsal, Interval::below(0.0, 1.0))?;
         if self.rehearsal > 0.0 && self.rehearse.is_empty() {
-            return bad("rehearsal needs at least one stage in rehearse");
+            return Err(not_one_of(
+                "rehearse",
+                "[]",
+                "at least one curriculum stage when rehearsal > 0",
+            ));
         }
-        if let Some(n) = self
-            .rehearse
-            .iter()
-            .find(|n| !portpilot_sim::stage::CURRICULUM.contains(&n.as_str()))
-        {
-            return Err(ConfigError(format!(
-                "rehearse: `{n}` is not a curriculum stage ({})",
-                portpilot_sim::stage::CURRICULUM.join(", ")
-            )));
+        for (k, n) in self.rehearse.iter().enumerate() {
+            if !portpilot_sim::stage::CURRICULUM.contains(&n.as_str()) {
+                return Err(not_one_of(
+                    &format!("rehearse[{k}]"),
+                    format!("`{n}`"),
+                    format!(
+                        "a curriculum stage ({})",
+                        portpilot_sim::stage::CURRICULUM.join(", ")
+                    ),
+                ));
+            }
         }
         if self.curriculum != Curriculum::Staged
             && portpilot_sim::stage::by_name(&self.fixed_stage).is_none()
         {
-            return Err(ConfigError(format!(
-                "fixed_stage `{}` is not a stage",
-                self.fixed_stage
-            )));
+            return Err(not_one_of(
+                "fixed_stage",
+                format!("`{}`", self.fixed_stage),
+                format!("a stage ({})", portpilot_sim::stage::names().join(", ")),
+            ));
+        }
+        int("checkpoint_every", self.checkpoint_every, 1, 1 << 40)?;
+        self.reward.validate().map_err(|e| e.within("reward"))?;
+        for name in self.stages().iter().chain(&self.rehearse) {
+            if let Some(st) = portpilot_sim::stage::by_name(name) {
+                st.validate()?;
+            }
         }
         Ok(())
     }
@@ -283,11 +334,88 @@ mod tests {
     fn bad_settings_are_refused_with_what_is_wrong() {
         let err = |text: &str| TrainConfig::from_toml_str(text).unwrap_err().0;
         assert!(err("learning_rat = 1e-3\n").contains("learning_rat"));
-        assert!(err("rehearse = [\"3-12v12\"]\n").contains("`3-12v12` is not a curriculum stage"));
+        assert!(err("rehearse = [\"3-12v12\"]\n").contains("`3-12v12`"));
+        assert!(err("rehearse = [\"3-12v12\"]\n").contains("a curriculum stage"));
         assert!(err("rehearse = [\"9z\"]\n").contains("`9z`"));
         assert!(err("rehearse = []\n").contains("rehearse"));
-        assert!(err("rehearsal = 1.0\n").contains("rehearsal must be in [0, 1)"));
+        assert!(
+            err("rehearsal = 1.0\n")
+                .contains("`rehearsal` = 1 is outside its accepted range [0, 1)")
+        );
         // Without rehearsal the list is not needed.
         assert!(TrainConfig::from_toml_str("rehearsal = 0.0\nrehearse = []\n").is_ok());
+    }
+
+    /// Issue 19, item 3: settings that were accepted and wasted a run, or worse
+    /// (`max_grad_norm = -0.5` flipped every gradient, `ent_coef = nan` trained NaN
+    /// weights, `hidden = 5000` trained the whole run and failed at the final write), are
+    /// refused before anything runs, with the field and its accepted range.
+    #[test]
+    fn settings_that_would_waste_a_run_are_refused_with_field_and_range() {
+        let err = |text: &str| TrainConfig::from_toml_str(text).unwrap_err().0;
+        let cases = [
+            (
+                "max_grad_norm = -0.5",
+                "`max_grad_norm` = -0.5 is outside its accepted range (0, 1000000]",
+            ),
+            (
+                "ent_coef = nan",
+                "`ent_coef` = NaN is outside its accepted range [0, 1]",
+            ),
+            (
+                "hidden = 5000",
+                "`hidden` = 5000 is outside its accepted range [1, 4096]",
+            ),
+            (
+                "learning_rate = inf",
+                "`learning_rate` = inf is outside its accepted range (0, 1]",
+            ),
+            (
+                "gamma = 1.5",
+                "`gamma` = 1.5 is outside its accepted range [0, 1]",
+            ),
+            (
+                "clip = 0.0",
+                "`clip` = 0 is outside its accepted range (0, 1]",
+            ),
+            (
+                "vf_coef = -1.0",
+                "`vf_coef` = -1 is outside its accepted range [0, 1000]",
+            ),
+            ("init_log_std = nan", "`init_log_std` = NaN"),
+            (
+                "checkpoint_every = 0",
+                "`checkpoint_every` = 0 is outside its accepted range [1,",
+            ),
+            (
+                "batch_size = 8",
+                "`batch_size` = 8 is outside its accepted range [16,",
+            ),
+            (
+                "fc = [128, 0]",
+                "`fc[1]` = 0 is outside its accepted range [1, 4096]",
+            ),
+            ("encoder = 9000", "`encoder` = 9000"),
+            ("n_envs = 0", "`n_envs` = 0"),
+            (
+                "stage_episode_budget = [1, 0, 1, 1]",
+                "`stage_episode_budget[1]` = 0",
+            ),
+            ("[reward]\nlambda_prox = nan", "`reward.lambda_prox` = NaN"),
+            (
+                "[reward]\ncollision = 1.0",
+                "`reward.collision` = 1 is outside its accepted range [-1000, 0]",
+            ),
+            ("[reward]\nd_min = -3.0", "`reward.d_min` = -3"),
+        ];
+        for (text, want) in cases {
+            let e = err(text);
+            assert!(e.contains(want), "{text:?}: {e}");
+        }
+        // Every refused value is named by the field that holds it.
+        assert!(
+            TrainConfig::from_toml_str("max_grad_norm = 0.5\nent_coef = 0.0\nhidden = 4096\n")
+                .is_ok()
+        );
     }
 }

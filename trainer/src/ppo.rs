@@ -323,6 +323,9 @@ pub struct UpdateStats {
     pub grad_norm: f32,
     /// Minibatches run.
     pub minibatches: usize,
+    /// What went non-finite, if the update stopped on a non-finite loss or gradient
+    /// (that minibatch's step was not applied, nor any after it).
+    pub non_finite: Option<&'static str>,
 }
 
 impl Updater {
@@ -472,11 +475,24 @@ impl Updater {
                     &self.d_log_std,
                     &mut self.grads,
                 );
+                let losses = [ls.pg_loss, ls.v_loss, ls.entropy];
+                if losses.iter().any(|x| !x.is_finite()) {
+                    stats.non_finite = Some("loss");
+                    break;
+                }
                 let norm = clip_grad_norm(self.grads.as_mut_slice(), max_grad_norm);
+                if !norm.is_finite() {
+                    // A non-finite gradient would poison every weight through Adam.
+                    stats.non_finite = Some("gradient norm");
+                    break;
+                }
                 adam.step(params.as_mut_slice(), self.grads.as_slice(), lr);
                 stats.minibatches += 1;
                 stats.grad_norm += norm;
                 stats.loss.accumulate(&ls);
+            }
+            if stats.non_finite.is_some() {
+                break;
             }
         }
         let k = stats.minibatches.max(1) as f32;

@@ -287,11 +287,11 @@ mod tests {
             "slot 1 leaked in"
         );
         assert_ne!(p.as_slice(), before.as_slice());
-        let (q, _) = run(None);
-        assert!(
-            q.as_slice().iter().any(|x| !x.is_finite()),
-            "the poison is inert"
-        );
+        // Over every slot the poison is read: the update stops at it rather than apply
+        // a non-finite step, and says so.
+        let (q, st) = run(None);
+        assert!(st.non_finite.is_some(), "the poison is inert");
+        assert!(q.as_slice().iter().all(|x| x.is_finite()));
     }
 
     #[test]

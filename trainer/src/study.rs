@@ -50,6 +50,7 @@ use crate::train::{Run, RunOptions};
 use anyhow::{Context, Result};
 use portpilot_sim::metrics::Summary;
 use portpilot_sim::reward::RewardVariant;
+use portpilot_sim::validate::{InvalidSetting, int, not_one_of};
 use portpilot_sim::world::WorldConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -117,13 +118,32 @@ impl StudyConfig {
         }
     }
 
-    /// Parses TOML text; unknown keys are refused.
+    /// Parses TOML text; unknown keys and values out of range are refused.
     pub fn from_toml_str(s: &str) -> Result<Self> {
         let c: Self = toml::from_str(s).context("study configuration")?;
-        anyhow::ensure!(!c.seeds.is_empty(), "the study needs at least one seed");
-        anyhow::ensure!(c.eval_episodes > 0, "eval_episodes must be positive");
-        anyhow::ensure!(c.total_steps > 0, "total_steps must be positive");
+        c.validate().context("study configuration")?;
         Ok(c)
+    }
+
+    /// Checks every field against its accepted range.
+    ///
+    /// # Errors
+    ///
+    /// The field, its value and its accepted range or set.
+    pub fn validate(&self) -> std::result::Result<(), InvalidSetting> {
+        if self.seeds.is_empty() {
+            return Err(not_one_of("seeds", "[]", "at least one seed"));
+        }
+        int(
+            "total_steps",
+            self.total_steps,
+            1,
+            crate::config::MAX_TOTAL_STEPS,
+        )?;
+        int("eval_episodes", self.eval_episodes, 1, 10_000_000)?;
+        int("threads", self.threads, 1, 256)?;
+        // Method ids are checked against the method table by `methods`.
+        Ok(())
     }
 }
 

@@ -516,6 +516,7 @@ impl Run {
                 ));
             }
             let stats = combine(&per_net);
+            self.stop_if_diverged(&stats)?;
             let upd_s = tu.elapsed().as_secs_f64();
             self.time.simulation_s += sim_s;
             self.time.inference_s += inf_s;
@@ -641,6 +642,37 @@ impl Run {
         Ok(summary)
     }
 
+    /// Stops the run (an error naming what went non-finite, and the checkpoint that is
+    /// kept) when this update's loss or gradients, or any network's weights or
+    /// optimiser state, are not finite: a NaN network passes every CRC, and saving it
+    /// would prune the last good checkpoints.
+    fn stop_if_diverged(&self, stats: &UpdateStats) -> Result<()> {
+        let what = stats.non_finite.or_else(|| {
+            let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+            self.nets.iter().zip(&self.adams).find_map(|(p, a)| {
+                if !finite(p.as_slice()) {
+                    Some("weights")
+                } else if !(finite(&a.state.m) && finite(&a.state.v)) {
+                    Some("optimiser state")
+                } else {
+                    None
+                }
+            })
+        });
+        let Some(what) = what else {
+            return Ok(());
+        };
+        let ck = self.opts.out.join("checkpoints");
+        let kept = match checkpoint::list(&ck).first() {
+            Some(p) => format!("the last finite checkpoint, {}, is kept", p.display()),
+            None => "no checkpoint had been written".to_string(),
+        };
+        anyhow::bail!(
+            "training diverged at update {}: the {what} went non-finite; stopped without saving ({kept}). Lower learning_rate or check the configuration",
+            self.state.updates + 1
+        )
+    }
+
     /// Writes the policy file (shared), or each slot's policy file and their manifest
     /// (individual); returns the path to load and the slots' files.
     fn write_policies(&self) -> Result<(PathBuf, Vec<PathBuf>)> {
@@ -706,6 +738,7 @@ fn combine(per_net: &[UpdateStats]) -> UpdateStats {
     let total: usize = per_net.iter().map(|s| s.minibatches).sum();
     let mut out = UpdateStats {
         minibatches: total,
+        non_finite: per_net.iter().find_map(|s| s.non_finite),
         ..UpdateStats::default()
     };
     let w = |s: &UpdateStats| s.minibatches as f32 / total.max(1) as f32;
@@ -747,4 +780,71 @@ pub struct SlotsManifest {
     pub format: String,
     /// Policy file of each slot's network, in slot order.
     pub slots: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Curriculum;
+
+    fn tiny() -> TrainConfig {
+        TrainConfig {
+            total_steps: 8 * 2048,
+            n_envs: 2,
+            buffer_size: 2048,
+            batch_size: 512,
+            epochs: 1,
+            hidden: 8,
+            encoder: 0,
+            fc: [8, 8],
+            curriculum: Curriculum::Fixed,
+            fixed_stage: "1a".into(),
+            checkpoint_every: 1,
+            ..TrainConfig::default()
+        }
+    }
+
+    /// Issue 19, item 3: a run whose weights go non-finite used to train on, saving NaN
+    /// checkpoints that passed their CRC and pruned the good ones. It stops at the first
+    /// non-finite update, saying what diverged, and the last finite checkpoint stays.
+    #[test]
+    fn a_run_that_goes_non_finite_stops_and_keeps_its_last_finite_checkpoint() {
+        let out = std::env::temp_dir().join(format!("portpilot-diverge-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let opts = |resume, max| RunOptions {
+            out: out.clone(),
+            resume,
+            command: "test".into(),
+            max_updates_this_sitting: max,
+            verbose: false,
+        };
+        Run::new(tiny(), opts(false, Some(2)))
+            .unwrap()
+            .run()
+            .unwrap();
+        let ck_dir = out.join("checkpoints");
+        let before = checkpoint::list(&ck_dir);
+        // The first sitting's outputs go; the failed sitting must not write new ones.
+        std::fs::remove_file(policy_path(&out)).unwrap();
+        let mut run = Run::new(tiny(), opts(true, None)).unwrap();
+        assert_eq!(run.state().updates, 2);
+        // One of Adam's second moments goes NaN (as an overflowing gradient leaves it):
+        // the next step writes NaN into a weight.
+        run.adams[0].state.v[0] = f32::NAN;
+        let e = run.run().unwrap_err().to_string();
+        assert!(e.contains("diverged at update 3"), "{e}");
+        assert!(e.contains("checkpoint-00000002.ppck"), "{e}");
+        assert_eq!(
+            checkpoint::list(&ck_dir),
+            before,
+            "no checkpoint written or pruned"
+        );
+        let (_, ck) = checkpoint::load_latest(&ck_dir, |_, _| {}).unwrap();
+        assert!(ck.is_finite() && ck.state.updates == 2);
+        assert!(
+            !policy_path(&out).exists(),
+            "no policy written from NaN weights"
+        );
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

@@ -646,3 +646,49 @@ fn throughput_at_matched_capacity() {
         );
     }
 }
+
+/// Issue 19, item 3: every baseline setting is checked before a run starts, and the
+/// refusal names the field, the value and the accepted range.
+#[test]
+fn bad_baseline_settings_are_refused_with_field_and_range() {
+    let sac = |t: &str| SacConfig::from_toml(t).unwrap_err().to_string();
+    let ddpg = |t: &str| DdpgConfig::from_toml(t).unwrap_err().to_string();
+    let ppo = |t: &str| PpoMlpConfig::from_toml(t).unwrap_err().to_string();
+    let cases: [(String, &str); 14] = [
+        (
+            sac("tau = -0.5"),
+            "`tau` = -0.5 is outside its accepted range (0, 1]",
+        ),
+        (sac("actor_lr = nan"), "`actor_lr` = NaN"),
+        (sac("target_entropy = inf"), "`target_entropy` = inf"),
+        (sac("hidden = []"), "`hidden` = []"),
+        (
+            sac("hidden = [64, 5000]"),
+            "`hidden[1]` = 5000 is outside its accepted range [1, 4096]",
+        ),
+        (
+            sac("buffer_size = 100\nbatch_size = 256"),
+            "`buffer_size` = 100",
+        ),
+        (sac("stages = [\"9z\"]"), "`stages[0]` = `9z`"),
+        (sac("[reward]\nsuccess = -1.0"), "`reward.success` = -1"),
+        (
+            ddpg("noise = { gaussian = { sigma = -1.0 } }"),
+            "`noise.sigma` = -1",
+        ),
+        (ddpg("last_layer_scale = 0.0"), "`last_layer_scale` = 0"),
+        (ddpg("gradient_steps = 0"), "`gradient_steps` = 0"),
+        (
+            ppo("max_grad_norm = -0.5"),
+            "`max_grad_norm` = -0.5 is outside its accepted range (0, 1000000]",
+        ),
+        (ppo("ent_coef = nan"), "`ent_coef` = NaN"),
+        (ppo("hidden = [128, 0]"), "`hidden[1]` = 0"),
+    ];
+    for (got, want) in cases {
+        assert!(got.contains(want), "{got:?} should say {want:?}");
+    }
+    for t in ["", "tau = 1.0", "hidden = [4096]"] {
+        assert!(SacConfig::from_toml(t).is_ok(), "{t:?}");
+    }
+}

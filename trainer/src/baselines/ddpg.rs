@@ -171,32 +171,49 @@ impl DdpgConfig {
     ///
     /// # Errors
     ///
-    /// If the text is not valid TOML for this struct.
+    /// If the text is not valid TOML for this struct, or a field is out of range.
     pub fn from_toml(text: &str) -> Result<Self, BaselineError> {
-        toml::from_str(text).map_err(|e| BaselineError::Config(e.to_string()))
+        let cfg: Self = toml::from_str(text).map_err(|e| BaselineError::Config(e.to_string()))?;
+        cfg.check()?;
+        Ok(cfg)
     }
 
     fn settings(&self) -> RunSettings {
         super::run_settings_of!(self)
     }
 
-    fn check(&self) -> Result<(), BaselineError> {
-        let ok = self.gamma > 0.0
-            && self.gamma <= 1.0
-            && self.tau > 0.0
-            && self.tau <= 1.0
-            && self.policy_frequency > 0
-            && self.last_layer_scale > 0.0
-            && self.hidden.iter().all(|&h| h > 0);
-        if ok {
-            Ok(())
-        } else {
-            Err(BaselineError::Config(
-                "gamma and tau in (0, 1], policy_frequency and widths >= 1, \
-                 last_layer_scale > 0"
-                    .into(),
-            ))
+    /// Checks every field against its accepted range (the shared run settings, the
+    /// reward and the stages included).
+    ///
+    /// # Errors
+    ///
+    /// [`BaselineError::Config`] naming the field, its value and the range.
+    pub fn check(&self) -> Result<(), BaselineError> {
+        use portpilot_sim::validate::{Interval, int, real};
+        let unit = Interval::above(0.0, 1.0);
+        real("gamma", self.gamma, unit)?;
+        real("tau", self.tau, unit)?;
+        real("actor_lr", self.actor_lr, unit)?;
+        real("critic_lr", self.critic_lr, unit)?;
+        int("policy_frequency", self.policy_frequency, 1, 1000)?;
+        match self.noise {
+            Noise::Gaussian { sigma } => {
+                real("noise.sigma", sigma, Interval::closed(0.0, 10.0))?;
+            }
+            Noise::OrnsteinUhlenbeck { theta, sigma } => {
+                real("noise.theta", theta, Interval::closed(0.0, 1.0))?;
+                real("noise.sigma", sigma, Interval::closed(0.0, 10.0))?;
+            }
         }
+        real(
+            "reward_scale",
+            self.reward_scale,
+            Interval::above(0.0, 1000.0),
+        )?;
+        super::check_widths("hidden", &self.hidden)?;
+        real("last_layer_scale", self.last_layer_scale, unit)?;
+        real("adam_eps", self.adam_eps, unit)?;
+        self.settings().check()
     }
 }
 

@@ -63,6 +63,7 @@ use portpilot_sim::batch::{Batch, episode_seed};
 use portpilot_sim::map::Map;
 use portpilot_sim::metrics::UsvEpisode;
 use portpilot_sim::stage::Stage;
+use portpilot_sim::validate::{Interval, InvalidSetting, int, not_one_of, real};
 use portpilot_sim::world::{Outcome, WorldConfig};
 use rand::{Rng, RngExt};
 use replay::Replay;
@@ -270,23 +271,73 @@ pub(crate) struct RunSettings {
 
 impl RunSettings {
     fn check(&self) -> Result<(), BaselineError> {
-        let bad = |s: &str| Err(BaselineError::Config(s.to_string()));
-        if self.n_envs == 0 || self.threads == 0 {
-            return bad("n_envs and threads must be at least 1");
-        }
-        if self.batch_size == 0 || self.buffer_size < self.batch_size {
-            return bad("batch_size must be positive and buffer_size at least batch_size");
-        }
+        use crate::config::MAX_TOTAL_STEPS;
+        int("total_steps", self.total_steps, 0, MAX_TOTAL_STEPS)?;
+        int("n_envs", self.n_envs, 1, 1024)?;
+        int("threads", self.threads, 1, 256)?;
+        int("batch_size", self.batch_size, 1, 1 << 16)?;
+        int(
+            "buffer_size",
+            self.buffer_size,
+            self.batch_size as u64,
+            MAX_REPLAY_TRANSITIONS,
+        )?;
+        int(
+            "learning_starts",
+            self.learning_starts,
+            0,
+            self.total_steps.max(1),
+        )?;
+        int("gradient_steps", self.gradient_steps, 1, 1000)?;
+        int("log_every", self.log_every, 1, 1 << 40)?;
+        real(
+            "advance_success",
+            self.advance_success,
+            Interval::closed(0.0, 1.0),
+        )?;
+        int("advance_window", self.advance_window, 1, 1_000_000)?;
         if self.stages.is_empty() {
-            return bad("no stage to train on");
+            return Err(not_one_of("stages", "[]", "at least one stage").into());
         }
-        if self.log_every == 0 {
-            return bad("log_every must be positive");
+        for (k, name) in self.stages.iter().enumerate() {
+            match portpilot_sim::stage::by_name(name) {
+                Some(st) => st.validate()?,
+                None => {
+                    return Err(not_one_of(
+                        &format!("stages[{k}]"),
+                        format!("`{name}`"),
+                        format!("a stage ({})", portpilot_sim::stage::names().join(", ")),
+                    )
+                    .into());
+                }
+            }
         }
-        if self.advance_window == 0 {
-            return bad("advance_window must be positive");
-        }
+        self.world
+            .reward
+            .validate()
+            .map_err(|e| e.within("reward"))?;
         Ok(())
+    }
+}
+
+/// Most transitions a replay buffer may hold (about 0.8 KB each: 2^24 is 13 GB).
+pub const MAX_REPLAY_TRANSITIONS: u64 = 1 << 24;
+
+/// Checks a list of hidden widths: at least one, each in `[1, MAX_WIDTH]`.
+pub(crate) fn check_widths(field: &str, hidden: &[usize]) -> Result<(), InvalidSetting> {
+    if hidden.is_empty() {
+        return Err(not_one_of(field, "[]", "at least one width"));
+    }
+    let w = u64::from(portpilot_protocol::policy::MAX_WIDTH);
+    for (k, &h) in hidden.iter().enumerate() {
+        int(&format!("{field}[{k}]"), h, 1, w)?;
+    }
+    Ok(())
+}
+
+impl From<InvalidSetting> for BaselineError {
+    fn from(e: InvalidSetting) -> Self {
+        Self::Config(e.to_string())
     }
 }
 

@@ -188,9 +188,11 @@ impl PpoMlpConfig {
     ///
     /// # Errors
     ///
-    /// If the text is not valid TOML for this struct.
+    /// If the text is not valid TOML for this struct, or a field is out of range.
     pub fn from_toml(text: &str) -> Result<Self, BaselineError> {
-        toml::from_str(text).map_err(|e| BaselineError::Config(e.to_string()))
+        let cfg: Self = toml::from_str(text).map_err(|e| BaselineError::Config(e.to_string()))?;
+        cfg.check()?;
+        Ok(cfg)
     }
 
     /// Checks ranges and the stage.
@@ -199,25 +201,49 @@ impl PpoMlpConfig {
     ///
     /// Which setting is unusable.
     pub fn check(&self) -> Result<(), BaselineError> {
-        let bad = |s: &str| Err(BaselineError::Config(s.to_string()));
-        if self.n_envs == 0 || self.threads == 0 || self.epochs == 0 {
-            return bad("n_envs, threads and epochs must be at least 1");
-        }
-        if self.batch_size == 0 || self.buffer_size < self.batch_size {
-            return bad("batch_size must be positive and buffer_size at least batch_size");
-        }
-        if !(self.learning_rate > 0.0 && self.learning_rate.is_finite()) {
-            return bad("learning_rate must be positive");
-        }
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
-            return bad("gamma and gae_lambda must be in [0, 1]");
-        }
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return bad("hidden needs at least one positive width");
-        }
-        if portpilot_sim::stage::by_name(&self.stage).is_none() {
+        use portpilot_sim::validate::{Interval, int, real};
+        int(
+            "total_steps",
+            self.total_steps,
+            0,
+            crate::config::MAX_TOTAL_STEPS,
+        )?;
+        let Some(stage) = portpilot_sim::stage::by_name(&self.stage) else {
             return Err(BaselineError::UnknownStage(self.stage.clone()));
-        }
+        };
+        stage.validate()?;
+        int("n_envs", self.n_envs, 1, 1024)?;
+        int("threads", self.threads, 1, 256)?;
+        int("epochs", self.epochs, 1, 1000)?;
+        int("batch_size", self.batch_size, 1, 1 << 24)?;
+        int(
+            "buffer_size",
+            self.buffer_size,
+            self.batch_size as u64,
+            crate::config::MAX_BUFFER_STEPS,
+        )?;
+        real(
+            "learning_rate",
+            self.learning_rate,
+            Interval::above(0.0, 1.0),
+        )?;
+        real("gamma", self.gamma, Interval::closed(0.0, 1.0))?;
+        real("gae_lambda", self.gae_lambda, Interval::closed(0.0, 1.0))?;
+        real("clip", self.clip, Interval::above(0.0, 1.0))?;
+        real("vf_coef", self.vf_coef, Interval::closed(0.0, 1000.0))?;
+        real("ent_coef", self.ent_coef, Interval::closed(0.0, 1.0))?;
+        real(
+            "max_grad_norm",
+            self.max_grad_norm,
+            Interval::above(0.0, 1e6),
+        )?;
+        super::check_widths("hidden", &self.hidden)?;
+        real(
+            "init_log_std",
+            self.init_log_std,
+            Interval::closed(-10.0, 2.0),
+        )?;
+        self.reward.validate().map_err(|e| e.within("reward"))?;
         Ok(())
     }
 

@@ -191,31 +191,45 @@ impl SacConfig {
     ///
     /// # Errors
     ///
-    /// If the text is not valid TOML for this struct.
+    /// If the text is not valid TOML for this struct, or a field is out of range.
     pub fn from_toml(text: &str) -> Result<Self, BaselineError> {
-        toml::from_str(text).map_err(|e| BaselineError::Config(e.to_string()))
+        let cfg: Self = toml::from_str(text).map_err(|e| BaselineError::Config(e.to_string()))?;
+        cfg.check()?;
+        Ok(cfg)
     }
 
     fn settings(&self) -> RunSettings {
         super::run_settings_of!(self)
     }
 
-    fn check(&self) -> Result<(), BaselineError> {
-        let ok = self.gamma > 0.0
-            && self.gamma <= 1.0
-            && self.tau > 0.0
-            && self.tau <= 1.0
-            && self.init_alpha > 0.0
-            && self.policy_frequency > 0
-            && self.target_frequency > 0
-            && self.hidden.iter().all(|&h| h > 0);
-        if ok {
-            Ok(())
-        } else {
-            Err(BaselineError::Config(
-                "gamma and tau in (0, 1], init_alpha > 0, frequencies and widths >= 1".into(),
-            ))
+    /// Checks every field against its accepted range (the shared run settings, the
+    /// reward and the stages included).
+    ///
+    /// # Errors
+    ///
+    /// [`BaselineError::Config`] naming the field, its value and the range.
+    pub fn check(&self) -> Result<(), BaselineError> {
+        use portpilot_sim::validate::{Interval, int, real};
+        let unit = Interval::above(0.0, 1.0);
+        real("gamma", self.gamma, unit)?;
+        real("tau", self.tau, unit)?;
+        real("actor_lr", self.actor_lr, unit)?;
+        real("critic_lr", self.critic_lr, unit)?;
+        real("alpha_lr", self.alpha_lr, unit)?;
+        real("init_alpha", self.init_alpha, Interval::above(0.0, 1000.0))?;
+        if let Some(h) = self.target_entropy {
+            real("target_entropy", h, Interval::closed(-100.0, 100.0))?;
         }
+        int("policy_frequency", self.policy_frequency, 1, 1000)?;
+        int("target_frequency", self.target_frequency, 1, 1000)?;
+        real(
+            "reward_scale",
+            self.reward_scale,
+            Interval::above(0.0, 1000.0),
+        )?;
+        super::check_widths("hidden", &self.hidden)?;
+        real("adam_eps", self.adam_eps, unit)?;
+        self.settings().check()
     }
 }
 

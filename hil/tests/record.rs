@@ -609,6 +609,29 @@ fn a_recorder_that_never_finishes_leaves_its_complete_chunks() {
     let _ = std::fs::remove_file(&path);
 }
 
+/// Whether the environment forces the interoperability check `var` on
+/// (`PORTPILOT_REQUIRE_INTEROP` forces every one).
+fn required(var: &str) -> bool {
+    [var, "PORTPILOT_REQUIRE_INTEROP"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty() && x != "0"))
+}
+
+/// An interoperability check that cannot run: a failure when `var` forces it on, else a
+/// `SKIPPED` line written straight to the test binary's stderr (past libtest's output
+/// capture, so `cargo test` shows it).
+fn cannot_run(test: &str, var: &str, why: &str) {
+    assert!(
+        !required(var),
+        "{test}: {why}, and {var} requires this check"
+    );
+    use std::io::Write;
+    let _ = writeln!(
+        std::io::stderr(),
+        "SKIPPED {test}: {why} (set {var}=1 to make this a failure)"
+    );
+}
+
 #[test]
 fn the_pypi_mcap_reader_validates_the_recording() {
     let have = std::process::Command::new("python3")
@@ -616,8 +639,10 @@ fn the_pypi_mcap_reader_validates_the_recording() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !have {
-        println!(
-            "skipped: python3 with the PyPI `mcap` package is not installed (pip install mcap==1.*)"
+        cannot_run(
+            "the_pypi_mcap_reader_validates_the_recording",
+            "PORTPILOT_REQUIRE_PYTHON_MCAP",
+            "python3 with the PyPI `mcap` package is not installed (pip install mcap==1.*)",
         );
         return;
     }
@@ -775,4 +800,42 @@ fn throughput_of_a_12_vessel_run() {
         );
     }
     let _ = std::fs::remove_file(&path);
+}
+
+/// Issue 19, item 10: the PyPI check skipped silently when Python was missing, and no
+/// variable forced it on. Run on its own with no `python3` on the `PATH`: it fails when
+/// `PORTPILOT_REQUIRE_PYTHON_MCAP` is set, and otherwise passes saying `SKIPPED`.
+#[test]
+fn the_pypi_check_fails_when_required_and_says_when_it_skips() {
+    let me = std::env::current_exe().expect("test binary");
+    let run = |require: Option<&str>| {
+        let mut c = std::process::Command::new(&me);
+        c.args([
+            "the_pypi_mcap_reader_validates_the_recording",
+            "--exact",
+            "--test-threads=1",
+        ])
+        .env("PATH", "/nonexistent")
+        .env_remove("PORTPILOT_REQUIRE_PYTHON_MCAP")
+        .env_remove("PORTPILOT_REQUIRE_INTEROP");
+        if let Some(v) = require {
+            c.env(v, "1");
+        }
+        c.output().expect("run the test binary")
+    };
+    let free = run(None);
+    let err = String::from_utf8_lossy(&free.stderr);
+    assert!(free.status.success(), "{err}");
+    assert!(
+        err.contains("SKIPPED the_pypi_mcap_reader_validates_the_recording"),
+        "{err}"
+    );
+    for var in ["PORTPILOT_REQUIRE_PYTHON_MCAP", "PORTPILOT_REQUIRE_INTEROP"] {
+        let forced = run(Some(var));
+        assert!(
+            !forced.status.success(),
+            "{var}: {}",
+            String::from_utf8_lossy(&forced.stdout)
+        );
+    }
 }

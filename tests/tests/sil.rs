@@ -167,11 +167,20 @@ fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
         .status()
         .is_ok_and(|s| s.success());
     if !have {
+        let forced = ["PORTPILOT_REQUIRE_PYTHON_MCAP", "PORTPILOT_REQUIRE_INTEROP"]
+            .iter()
+            .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty() && x != "0"));
         assert!(
-            std::env::var_os("PORTPILOT_REQUIRE_PYTHON_MCAP").is_none(),
+            !forced,
             "python3 with the PyPI mcap package is required here"
         );
-        eprintln!("skipped the PyPI mcap check: pip install mcap==1.*");
+        // Past libtest's output capture, so `cargo test` shows it.
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED the PyPI mcap check of the SIL recording: pip install mcap==1.* \
+             (set PORTPILOT_REQUIRE_PYTHON_MCAP=1 to make this a failure)"
+        );
         return;
     }
     let out = std::process::Command::new("python3")

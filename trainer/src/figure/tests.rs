@@ -7,7 +7,10 @@ use std::io::Write;
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
-/// Runs `python3 -c script` with `input` on stdin; `None` if python3 is absent.
+/// Runs `python3 -c script` with `input` on stdin; `None` if python3 is absent, which
+/// fails the test when `PORTPILOT_REQUIRE_PYTHON` (or `PORTPILOT_REQUIRE_INTEROP`) is
+/// set and otherwise writes a `SKIPPED` line straight to the test binary's stderr (past
+/// libtest's output capture, so `cargo test` shows it).
 fn python(script: &str, input: &[u8]) -> Option<Vec<u8>> {
     let mut child = match Command::new("python3")
         .arg("-c")
@@ -19,7 +22,19 @@ fn python(script: &str, input: &[u8]) -> Option<Vec<u8>> {
     {
         Ok(c) => c,
         Err(e) => {
-            println!("note: python3 not available ({e}); skipping the Python cross-check");
+            let forced = ["PORTPILOT_REQUIRE_PYTHON", "PORTPILOT_REQUIRE_INTEROP"]
+                .iter()
+                .any(|v| std::env::var_os(v).is_some_and(|x| !x.is_empty() && x != "0"));
+            assert!(!forced, "python3 is required for the cross-check: {e}");
+            let test = std::thread::current()
+                .name()
+                .unwrap_or("figure test")
+                .to_string();
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED the Python cross-check of {test}: python3 not available ({e}) \
+                 (set PORTPILOT_REQUIRE_PYTHON=1 to make this a failure)"
+            );
             return None;
         }
     };
@@ -604,4 +619,32 @@ fn degenerate_inputs_neither_panic_nor_break_the_svg() {
     assert!(svg.contains(">abc</text>"));
     assert_eq!(font::text_width("a\nb", 12.0), font::text_width("ab", 12.0));
     let _ = s.to_png();
+}
+
+/// Issue 19, item 10: the figure tests' Python cross-checks skipped silently when
+/// `python3` was absent. Run with no `python3` on the `PATH`, a cross-check fails when
+/// `PORTPILOT_REQUIRE_PYTHON` is set and otherwise passes saying `SKIPPED`.
+#[test]
+fn the_python_cross_check_fails_when_required_and_says_when_it_skips() {
+    let me = std::env::current_exe().expect("test binary");
+    let run = |require: bool| {
+        let mut c = Command::new(&me);
+        c.args([
+            "figure::tests::deflate_round_trips_through_python_zlib",
+            "--exact",
+            "--test-threads=1",
+        ])
+        .env("PATH", "/nonexistent")
+        .env_remove("PORTPILOT_REQUIRE_PYTHON")
+        .env_remove("PORTPILOT_REQUIRE_INTEROP");
+        if require {
+            c.env("PORTPILOT_REQUIRE_PYTHON", "1");
+        }
+        c.output().expect("run the test binary")
+    };
+    let free = run(false);
+    let err = String::from_utf8_lossy(&free.stderr);
+    assert!(free.status.success(), "{err}");
+    assert!(err.contains("SKIPPED the Python cross-check of figure::tests::deflate_round_trips_through_python_zlib"), "{err}");
+    assert!(!run(true).status.success());
 }

@@ -7,6 +7,16 @@ use common::{Reference, Rng, random_obs, random_policy, small_policy};
 use portpilot_onboard::lstm::Network;
 use portpilot_onboard::policy::{self, GOLDEN_STEPS, golden_observation, self_test};
 
+/// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+/// result would read as an error of 0 and pass the check.
+fn worse(worst: f64, err: f64) -> f64 {
+    if err.is_nan() || err > worst {
+        err
+    } else {
+        worst
+    }
+}
+
 fn max_diff_over(p: &portpilot_protocol::policy::Policy, steps: usize, seed: u64) -> f64 {
     let mut net = Network::new(p).unwrap();
     let mut reference = Reference::new(p);
@@ -21,14 +31,14 @@ fn max_diff_over(p: &portpilot_protocol::policy::Policy, steps: usize, seed: u64
         let (mean, value) = net.step(&obs);
         let (rm, rv) = reference.step(&obs);
         for (a, b) in mean.iter().zip(&rm) {
-            worst = worst.max((f64::from(*a) - b).abs());
+            worst = worse(worst, (f64::from(*a) - b).abs());
         }
-        worst = worst.max((f64::from(value) - rv).abs());
+        worst = worse(worst, (f64::from(value) - rv).abs());
         for (a, b) in net.hidden_state().iter().zip(&reference.h) {
-            worst = worst.max((f64::from(*a) - b).abs());
+            worst = worse(worst, (f64::from(*a) - b).abs());
         }
         for (a, b) in net.cell_state().iter().zip(&reference.c) {
-            worst = worst.max((f64::from(*a) - b).abs());
+            worst = worse(worst, (f64::from(*a) - b).abs());
         }
     }
     worst

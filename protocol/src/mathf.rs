@@ -70,6 +70,34 @@ pub fn sigmoid(x: f32) -> f32 {
 mod tests {
     use super::*;
 
+    /// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+    /// result would read as an error of 0 and pass the check.
+    fn worse(worst: f64, err: f64) -> f64 {
+        if err.is_nan() || err > worst {
+            err
+        } else {
+            worst
+        }
+    }
+
+    /// Issue 19, item 5: the accuracy checks took their maximum with `f64::max`, which
+    /// drops NaN, so a NaN result read as an error of 0. The maximum they take now keeps
+    /// it, and the check fails.
+    #[test]
+    fn a_nan_error_fails_the_accuracy_checks() {
+        let w = [1e-9, f64::NAN, 2e-9].into_iter().fold(0.0, worse);
+        assert!(w.is_nan() && !(w < 3e-7));
+        assert!(worse(f64::NAN, 1.0).is_nan(), "NaN stays");
+        assert!(!(worse(0.0, f64::INFINITY) < 3e-7));
+        assert_eq!(worse(1e-9, 2e-9), 2e-9);
+        assert_eq!([1e-9, 2e-9].into_iter().fold(0.0, f64::max), 2e-9);
+        assert_eq!(
+            [f64::NAN, 2e-9].into_iter().fold(0.0, f64::max),
+            2e-9,
+            "what went wrong"
+        );
+    }
+
     fn grid() -> impl Iterator<Item = f32> {
         let dense = (-200_000..=200_000).map(|k| k as f32 * 1e-4);
         let wide = (-1000..=1000).map(|k| k as f32 * 0.1);
@@ -85,7 +113,7 @@ mod tests {
         let mut worst = 0.0f64;
         for y in (-870_000..=870_000).map(|k| k as f32 * 1e-4) {
             let want = f64::from(y).exp();
-            worst = worst.max(((f64::from(exp(y)) - want) / want).abs());
+            worst = worse(worst, ((f64::from(exp(y)) - want) / want).abs());
         }
         println!("exp rel {worst:.2e}");
         assert!(worst < 3e-7, "exp relative error {worst}");
@@ -100,12 +128,12 @@ mod tests {
         let (mut wt, mut ws, mut wt_rel_small) = (0.0f64, 0.0f64, 0.0f64);
         for x in grid() {
             let t = f64::from(x).tanh();
-            wt = wt.max((f64::from(tanh(x)) - t).abs());
+            wt = worse(wt, (f64::from(tanh(x)) - t).abs());
             if x != 0.0 && x.abs() < 0.125 {
-                wt_rel_small = wt_rel_small.max(((f64::from(tanh(x)) - t) / t).abs());
+                wt_rel_small = worse(wt_rel_small, ((f64::from(tanh(x)) - t) / t).abs());
             }
             let s = 1.0 / (1.0 + (-f64::from(x)).exp());
-            ws = ws.max((f64::from(sigmoid(x)) - s).abs());
+            ws = worse(ws, (f64::from(sigmoid(x)) - s).abs());
         }
         println!("tanh abs {wt:.2e}, tanh rel near 0 {wt_rel_small:.2e}, sigmoid abs {ws:.2e}");
         assert!(wt < 3e-7, "tanh abs error {wt}");

@@ -493,6 +493,16 @@ fn sanitise(mut c: DisturbanceConfig) -> DisturbanceConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+    /// result would read as an error of 0 and pass the check.
+    fn worse(worst: f64, err: f64) -> f64 {
+        if err.is_nan() || err > worst {
+            err
+        } else {
+            worst
+        }
+    }
     use crate::vessel::{Controller, Demand, SUBSTEP_S, step_tick};
     use core::f64::consts::PI;
     use portpilot_protocol::TICK_PERIOD_S;
@@ -514,11 +524,11 @@ mod tests {
             let x = f64::from(k) * 0.013_7 + 1e-3 * f64::from(k % 7);
             let (s, c) = sin_cos(x);
             let (s0, c0) = x.sin_cos();
-            worst = worst.max((s - s0).abs()).max((c - c0).abs());
+            worst = worse(worse(worst, (s - s0).abs()), (c - c0).abs());
         }
         for x in [0.0, 1e5, -1e5, 9.99e5, FRAC_PI_2, PI, -PI, 3.0 * FRAC_PI_2] {
             let (s, c) = sin_cos(x);
-            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+            worst = worse(worse(worst, (s - x.sin()).abs()), (c - x.cos()).abs());
         }
         assert!(worst < 1e-12, "worst error {worst:e}");
     }
@@ -798,8 +808,8 @@ mod tests {
                 for j in 0..10 {
                     let f = d.forces(t0 + f64::from(j) * SUBSTEP_S, &s, &P);
                     let m = f.surge.hypot(f.sway);
-                    worst_f = worst_f.max(m);
-                    worst_n = worst_n.max(f.yaw.abs());
+                    worst_f = worse(worst_f, m);
+                    worst_n = worse(worst_n, f.yaw.abs());
                     mean_f += m;
                     count += 1.0;
                 }

@@ -73,12 +73,19 @@ fn onboard_episode(bytes: &[u8], stage_name: &str, seed: u64) -> Trace {
     t
 }
 
+/// The larger of two errors, and NaN if either is: `f32::max` drops a NaN, so a NaN
+/// output would read as a difference of 0 and pass the check.
+fn worse(worst: f32, err: f32) -> f32 {
+    if err.is_nan() || err > worst {
+        err
+    } else {
+        worst
+    }
+}
+
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
     assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f32::max)
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, worse)
 }
 
 #[test]
@@ -129,7 +136,7 @@ fn trainer_forward_equals_onboard_step_over_real_episodes() {
             max_diff(out.c_last, &tr.c),
         ];
         for (w, x) in worst.iter_mut().zip(diffs) {
-            *w = w.max(x);
+            *w = worse(*w, x);
         }
         assert!(
             diffs.iter().all(|&x| x <= TOL),
@@ -149,4 +156,22 @@ fn trainer_forward_equals_onboard_step_over_real_episodes() {
         "parity over {steps} steps: max |d mean| {:.2e}, |d value| {:.2e}, |d h| {:.2e}, |d c| {:.2e}",
         worst[0], worst[1], worst[2], worst[3]
     );
+}
+
+/// Issue 19, item 5: the comparison took its maximum with `f32::max`, which drops NaN,
+/// so a NaN output read as a difference of 0 and passed. Any non-finite output fails it.
+#[test]
+fn a_non_finite_output_fails_the_parity_comparison() {
+    let within = |a: &[f32], b: &[f32]| max_diff(a, b) <= TOL;
+    assert!(within(&[0.5, -1.0], &[0.5, -1.0]));
+    assert!(!within(&[f32::NAN, 1.0], &[0.0, 1.0]), "NaN first");
+    assert!(
+        !within(&[1.0, f32::NAN, 2.0], &[1.0, 0.0, 2.0]),
+        "NaN inside"
+    );
+    assert!(
+        !within(&[f32::INFINITY], &[f32::INFINITY]),
+        "inf - inf is NaN"
+    );
+    assert!(!within(&[0.0], &[f32::NEG_INFINITY]));
 }

@@ -26,6 +26,16 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::time::Instant;
 
+/// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+/// result would read as an error of 0 and pass the check.
+fn worse(worst: f64, err: f64) -> f64 {
+    if err.is_nan() || err > worst {
+        err
+    } else {
+        worst
+    }
+}
+
 struct Counting;
 
 thread_local! {
@@ -146,7 +156,7 @@ fn mlp_backward_matches_finite_differences_of_an_f64_reference() {
                 - reference_loss(&sizes, act, &pm, &x64, &c64))
                 / (2.0 * h);
             let err = (f64::from(grads[k]) - fd).abs() / (1.0 + fd.abs());
-            worst = worst.max(err);
+            worst = worse(worst, err);
         }
         for k in 0..x64.len() {
             let (mut xp, mut xm) = (x64.clone(), x64.clone());
@@ -156,7 +166,7 @@ fn mlp_backward_matches_finite_differences_of_an_f64_reference() {
                 - reference_loss(&sizes, act, &p64, &xm, &c64))
                 / (2.0 * h);
             let err = (f64::from(d_in[k]) - fd).abs() / (1.0 + fd.abs());
-            worst = worst.max(err);
+            worst = worse(worst, err);
         }
         assert!(worst < 1e-4, "{act:?}: worst gradient error {worst:.2e}");
         // Accumulation: a second backward adds the same gradient again.
@@ -350,8 +360,10 @@ fn mlp_kernels_and_gradient_steps_do_not_allocate_once_sized() {
 
 #[test]
 fn configs_read_from_toml_with_defaults_and_refuse_unknown_keys() {
-    let s =
-        SacConfig::from_toml("total_steps = 1000\nstages = [\"1a\"]\nhidden = [64, 64]\n").unwrap();
+    let s = SacConfig::from_toml(
+        "total_steps = 1000\nlearning_starts = 100\nstages = [\"1a\"]\nhidden = [64, 64]\n",
+    )
+    .unwrap();
     assert_eq!(s.total_steps, 1000);
     assert_eq!(s.hidden, vec![64, 64]);
     assert_eq!((s.batch_size, s.tau, s.gamma), (256, 0.005, 0.99));
@@ -654,7 +666,7 @@ fn bad_baseline_settings_are_refused_with_field_and_range() {
     let sac = |t: &str| SacConfig::from_toml(t).unwrap_err().to_string();
     let ddpg = |t: &str| DdpgConfig::from_toml(t).unwrap_err().to_string();
     let ppo = |t: &str| PpoMlpConfig::from_toml(t).unwrap_err().to_string();
-    let cases: [(String, &str); 14] = [
+    let cases: [(String, &str); 15] = [
         (
             sac("tau = -0.5"),
             "`tau` = -0.5 is outside its accepted range (0, 1]",
@@ -678,6 +690,10 @@ fn bad_baseline_settings_are_refused_with_field_and_range() {
         ),
         (ddpg("last_layer_scale = 0.0"), "`last_layer_scale` = 0"),
         (ddpg("gradient_steps = 0"), "`gradient_steps` = 0"),
+        (
+            ddpg("total_steps = 1000"),
+            "`learning_starts` = 10000 is outside its accepted range [0, 1000]",
+        ),
         (
             ppo("max_grad_norm = -0.5"),
             "`max_grad_norm` = -0.5 is outside its accepted range (0, 1000000]",

@@ -4,6 +4,16 @@
 
 use super::geom::{Seg, ray_circle, ray_segment};
 use super::*;
+
+/// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+/// result would read as an error of 0 and pass the check.
+fn worse(worst: f64, err: f64) -> f64 {
+    if err.is_nan() || err > worst {
+        err
+    } else {
+        worst
+    }
+}
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
@@ -448,7 +458,7 @@ fn grid_raycast_equals_brute_force_on_every_builtin_map() {
                 let max_range = [100.0, 200.0, 800.0, 3000.0][i % 4];
                 let g = m.raycast(o.0, o.1, d.0, d.1, max_range, layers);
                 let b = brute_raycast(&prims, o, d, max_range);
-                worst = worst.max((g - b).abs());
+                worst = worse(worst, (g - b).abs());
                 assert!(
                     (g - b).abs() < 1e-6,
                     "{name} {layers:?} ray {i} from {o:?} dir {d:?}: grid {g} brute {b}"

@@ -815,7 +815,8 @@ mod tests {
             .iter()
             .zip(two.net().params())
             .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+            // A NaN difference must fail the check (`f32::max` would drop it).
+            .fold(0.0f32, |w, d| if d.is_nan() || d > w { d } else { w });
         assert!(worst < 1e-5, "1 vs 2 threads: {worst:e}");
         let fresh = PpoMlp::new(&PpoMlpConfig {
             threads: 1,

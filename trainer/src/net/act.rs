@@ -16,13 +16,23 @@ pub(crate) use portpilot_protocol::mathf::{sigmoid, tanh};
 mod tests {
     use super::*;
 
+    /// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+    /// result would read as an error of 0 and pass the check.
+    fn worse(worst: f64, err: f64) -> f64 {
+        if err.is_nan() || err > worst {
+            err
+        } else {
+            worst
+        }
+    }
+
     #[test]
     fn tanh_and_sigmoid_are_accurate() {
         let (mut wt, mut ws) = (0.0f64, 0.0f64);
         for x in (-200_000..=200_000).map(|k| k as f32 * 1e-4) {
-            wt = wt.max((f64::from(tanh(x)) - f64::from(x).tanh()).abs());
+            wt = worse(wt, (f64::from(tanh(x)) - f64::from(x).tanh()).abs());
             let s = 1.0 / (1.0 + (-f64::from(x)).exp());
-            ws = ws.max((f64::from(sigmoid(x)) - s).abs());
+            ws = worse(ws, (f64::from(sigmoid(x)) - s).abs());
         }
         assert!(wt < 3e-7, "tanh abs error {wt}");
         assert!(ws < 3e-7, "sigmoid abs error {ws}");

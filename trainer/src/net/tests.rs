@@ -140,6 +140,16 @@ impl Loss {
 const GRAD_ABS_TOL: f64 = 1e-5;
 const GRAD_REL_TOL: f64 = 1e-3;
 
+/// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+/// result would read as an error of 0 and pass the check.
+fn worse(worst: f64, err: f64) -> f64 {
+    if err.is_nan() || err > worst {
+        err
+    } else {
+        worst
+    }
+}
+
 /// Worst `|a - r| / (ABS + REL |r|)` over the elements (pass iff <= 1), with the
 /// worst element's index, and the largest absolute error.
 fn grad_error(analytic: &[f32], numeric: &[f64]) -> (f64, usize, f64) {
@@ -147,11 +157,11 @@ fn grad_error(analytic: &[f32], numeric: &[f64]) -> (f64, usize, f64) {
     for (k, (&a, &r)) in analytic.iter().zip(numeric).enumerate() {
         let err = (f64::from(a) - r).abs();
         let ratio = err / (GRAD_ABS_TOL + GRAD_REL_TOL * r.abs());
-        if ratio > worst.0 {
+        if ratio.is_nan() || ratio > worst.0 {
             worst.0 = ratio;
             worst.1 = k;
         }
-        worst.2 = f64::max(worst.2, err);
+        worst.2 = worse(worst.2, err);
     }
     worst
 }
@@ -311,7 +321,7 @@ fn forward_matches_the_f64_reference() {
         for (x, y) in pairs {
             assert_eq!(x.len(), y.len());
             for (&x, &y) in x.iter().zip(y) {
-                worst = worst.max((f64::from(x) - y).abs());
+                worst = worse(worst, (f64::from(x) - y).abs());
             }
         }
         println!("{:?}: max |f32 - f64| = {worst:.2e}", a.layers);
@@ -350,7 +360,7 @@ fn step_by_step_equals_batched_forward_including_resets() {
         let out = forward(&p, &prob.seqs(), &mut cache);
         let mut ws = StepWorkspace::new(d, b);
         let (mut h, mut c) = (prob.h0.clone(), prob.c0.clone());
-        let mut worst = 0.0f32;
+        let mut worst = 0.0f64;
         for s in 0..t {
             reset_state(&prob.first[s * b..(s + 1) * b], &mut h, &mut c);
             let (mean, value) = ws.step(
@@ -362,11 +372,11 @@ fn step_by_step_equals_batched_forward_including_resets() {
             let m_ref = &out.mean[s * b * d.a..(s + 1) * b * d.a];
             let v_ref = &out.value[s * b..(s + 1) * b];
             for (x, y) in mean.iter().zip(m_ref).chain(value.iter().zip(v_ref)) {
-                worst = worst.max((x - y).abs());
+                worst = worse(worst, f64::from((x - y).abs()));
             }
         }
         for (x, y) in h.iter().zip(out.h_last).chain(c.iter().zip(out.c_last)) {
-            worst = worst.max((x - y).abs());
+            worst = worse(worst, f64::from((x - y).abs()));
         }
         println!("{:?}: step vs batched max diff {worst:.2e}", a.layers);
         assert!(
@@ -475,7 +485,7 @@ fn gram_error(w: &[f32], rows: usize, cols: usize, gain: f32) -> f64 {
         for b in 0..k {
             let dot: f64 = (0..n).map(|j| v[a * n + j] * v[b * n + j]).sum();
             let want = if a == b { g2 } else { 0.0 };
-            worst = worst.max((dot - want).abs() / g2);
+            worst = worse(worst, (dot - want).abs() / g2);
         }
     }
     worst

@@ -125,6 +125,28 @@ impl Drop for Children {
     }
 }
 
+/// Has the child sent SIGTERM (and so stop cleanly) when this process dies, however it
+/// dies: a SIGKILLed simulator leaves no autopilot running on (Linux
+/// `PR_SET_PDEATHSIG`). The child refuses to start if its parent is already gone.
+#[allow(unsafe_code)] // std has no API for it: prctl in the child before exec.
+fn die_with_parent(p: &mut Process) {
+    use std::os::unix::process::CommandExt;
+    let parent = std::process::id();
+    // SAFETY: the closure runs in the child between fork and exec; it calls only
+    // prctl and getppid, which are async-signal-safe, and allocates nothing.
+    unsafe {
+        p.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() as u32 != parent {
+                return Err(std::io::Error::other("the simulator exited"));
+            }
+            Ok(())
+        });
+    }
+}
+
 fn terminate(pid: u32) {
     // SIGTERM through kill(1): std has no signal API and the child handles SIGTERM.
     let _ = Process::new("kill")
@@ -215,6 +237,7 @@ pub fn run(
         if let Some(dir) = &shared {
             p.arg("--share-weights").arg(dir.path());
         }
+        die_with_parent(&mut p);
         let child = p
             .spawn()
             .with_context(|| format!("cannot start {}", fleet.onboard.display()))?;

@@ -527,6 +527,29 @@ impl Batch {
             }
         }
     }
+
+    /// Every world's episode counter (`World::episode_index`, which scripted encounters
+    /// cycle on), in world order. [`Batch::reseed`] keeps them, so a resumed trainer
+    /// restores them with [`Batch::set_episode_indices`].
+    pub fn episode_indices(&self) -> Vec<u64> {
+        let mut v = Vec::new();
+        self.for_each_world(|w| v.push(w.episode_index));
+        v
+    }
+
+    /// Sets the worlds' episode counters, in world order (see [`Batch::episode_indices`]).
+    pub fn set_episode_indices(&mut self, indices: &[u64]) {
+        let mut k = 0;
+        for m in &self.shared.chunks {
+            let mut c = lock(m);
+            for w in &mut c.worlds {
+                if let Some(&e) = indices.get(k) {
+                    w.episode_index = e;
+                }
+                k += 1;
+            }
+        }
+    }
 }
 
 impl Drop for Batch {

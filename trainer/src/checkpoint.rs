@@ -48,6 +48,12 @@ pub struct RunState {
     pub transitions: Vec<(u64, u64, String, String)>,
     /// Wall-clock seconds spent before this checkpoint (over all sittings).
     pub elapsed_s: f64,
+    /// The stage whose worlds were running and each world's episode counter: the one
+    /// piece of world state an update's reseeding keeps (scripted encounters cycle on
+    /// it), so a resumed run restores it onto the same stage's worlds. `None` in
+    /// checkpoints written before it was kept.
+    #[serde(default)]
+    pub world_episodes: Option<(String, Vec<u64>)>,
 }
 
 /// One network's weights and optimiser state.
@@ -266,6 +272,12 @@ pub fn save(dir: &Path, ck: &Checkpoint) -> std::io::Result<PathBuf> {
     for old in list(dir).into_iter().skip(KEEP) {
         let _ = fs::remove_file(old);
     }
+    // Temporaries a kill left mid-write.
+    for e in fs::read_dir(dir).into_iter().flatten().flatten() {
+        if e.path().extension().is_some_and(|x| x == "tmp") {
+            let _ = fs::remove_file(e.path());
+        }
+    }
     Ok(path)
 }
 
@@ -301,6 +313,7 @@ mod tests {
                 scheduler: Scheduler::new(&TrainConfig::default()),
                 transitions: vec![(3, 122_880, "1b".into(), "proficient".into())],
                 elapsed_s: 12.5,
+                world_episodes: Some(("1b".into(), vec![3, 4])),
             },
             nets: vec![NetState {
                 params: vec![1.0, -2.5, 3.25],

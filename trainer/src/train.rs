@@ -152,6 +152,7 @@ impl Run {
             scheduler: Scheduler::new(&cfg),
             transitions: Vec::new(),
             elapsed_s: 0.0,
+            world_episodes: None,
         };
         let ck_dir = opts.out.join("checkpoints");
         if opts.resume {
@@ -301,9 +302,10 @@ impl Run {
         )
     }
 
-    fn checkpoint(&self) -> Result<()> {
+    fn checkpoint(&self, current: Option<&StageBuffers>) -> Result<()> {
         let mut state = self.state.clone();
         state.adam_step = self.adams[0].state.step;
+        state.world_episodes = current.map(|c| (c.stage.clone(), c.batch.episode_indices()));
         let nets = self
             .nets
             .iter()
@@ -325,21 +327,28 @@ impl Run {
         std::fs::create_dir_all(&self.opts.out)
             .with_context(|| format!("creating {}", self.opts.out.display()))?;
         let metrics_path = self.opts.out.join("metrics.csv");
-        // A resumed run drops the rows logged after its checkpoint: they are redone.
+        // A resumed run drops the rows logged after its checkpoint: they are redone. Only
+        // whole rows are kept (a kill may have torn the last one anywhere, even inside its
+        // update number), each update once, in order.
         if let Ok(old) = std::fs::read_to_string(&metrics_path) {
             let done = self.state.updates;
-            let kept: String = old
-                .lines()
-                .enumerate()
-                .filter(|(i, l)| {
-                    *i == 0
-                        || l.split(',')
-                            .next()
-                            .and_then(|u| u.parse::<u64>().ok())
-                            .is_some_and(|u| u <= done)
-                })
-                .map(|(_, l)| format!("{l}\n"))
-                .collect();
+            let mut kept = String::new();
+            let mut next = 1u64;
+            for (i, l) in old.split_inclusive('\n').enumerate() {
+                let Some(row) = l.strip_suffix('\n') else {
+                    break;
+                };
+                if i == 0 {
+                    kept.push_str(l);
+                    continue;
+                }
+                let whole = row.split(',').count() == METRICS_COLUMNS;
+                let update = row.split(',').next().and_then(|u| u.parse::<u64>().ok());
+                if whole && update == Some(next) && next <= done {
+                    kept.push_str(l);
+                    next += 1;
+                }
+            }
             checkpoint::write_atomic(&metrics_path, kept.as_bytes())?;
         }
         let mut metrics = std::fs::OpenOptions::new()
@@ -347,10 +356,7 @@ impl Run {
             .append(true)
             .open(&metrics_path)?;
         if metrics.metadata()?.len() == 0 {
-            writeln!(
-                metrics,
-                "update,steps,stage,episodes,success_rate,collision_rate,mean_reward,pg_loss,v_loss,entropy,approx_kl,clipfrac,grad_norm,lr,steps_per_sec,sim_s,infer_s,update_s"
-            )?;
+            metrics.write_all(format!("{METRICS_HEADER}\n").as_bytes())?;
         }
         let sitting = Instant::now();
         let elapsed0 = self.state.elapsed_s;
@@ -389,7 +395,14 @@ impl Run {
             if current.as_ref().is_none_or(|c| c.stage != stage_name) {
                 let st = portpilot_sim::stage::by_name(&stage_name)
                     .with_context(|| format!("unknown stage {stage_name}"))?;
-                let batch = self.batch_for(st)?;
+                let mut batch = self.batch_for(st)?;
+                // Resumed on the stage the checkpoint's worlds were running: carry on
+                // their episode counts, as the uninterrupted run's worlds do.
+                if let Some((s, counts)) = self.state.world_episodes.take()
+                    && s == stage_name
+                {
+                    batch.set_episode_indices(&counts);
+                }
                 let n = batch.n_agents();
                 let t = (self.cfg.buffer_size.div_ceil(n)).div_ceil(l) * l;
                 let rollout = Rollout::new(t, n, l, d.h);
@@ -528,9 +541,9 @@ impl Run {
             let sps = valid_steps as f64 / iter_s.max(1e-9);
             // 4. Log.
             let sch = &self.state.scheduler;
-            writeln!(
-                metrics,
-                "{},{},{},{},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.4},{:.4},{:.3e},{:.0},{:.3},{:.3},{:.3}",
+            // One write per row: a kill leaves whole rows and at most one torn last one.
+            let row = format!(
+                "{},{},{},{},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.4},{:.4},{:.3e},{:.0},{:.3},{:.3},{:.3}\n",
                 self.state.updates,
                 self.state.steps,
                 stage_name,
@@ -549,7 +562,8 @@ impl Run {
                 sim_s,
                 inf_s,
                 upd_s
-            )?;
+            );
+            metrics.write_all(row.as_bytes())?;
             let pct = 100.0 * self.state.steps as f64 / self.cfg.total_steps as f64;
             let line = format!(
                 "update {:4} | {:>9} steps ({pct:5.1} %) | stage {:>3} | success {:5.1} % collision {:5.1} % | reward/step {:+.4} | kl {:.4} | {:.0} steps/s",
@@ -605,7 +619,7 @@ impl Run {
                 .is_multiple_of(self.cfg.checkpoint_every.max(1))
             {
                 let tc = Instant::now();
-                self.checkpoint()?;
+                self.checkpoint(current.as_ref())?;
                 self.time.other_s += tc.elapsed().as_secs_f64();
             }
         }
@@ -613,7 +627,7 @@ impl Run {
             eprintln!();
         }
         self.state.elapsed_s = elapsed0 + sitting.elapsed().as_secs_f64();
-        self.checkpoint()?;
+        self.checkpoint(current.as_ref())?;
         let (policy_path, slot_policies) = self.write_policies()?;
         let sch = &self.state.scheduler;
         let summary = RunSummary {
@@ -754,6 +768,12 @@ fn combine(per_net: &[UpdateStats]) -> UpdateStats {
     }
     out
 }
+
+/// The header of `metrics.csv`.
+pub const METRICS_HEADER: &str = "update,steps,stage,episodes,success_rate,collision_rate,mean_reward,pg_loss,v_loss,entropy,approx_kl,clipfrac,grad_norm,lr,steps_per_sec,sim_s,infer_s,update_s";
+
+/// Columns of a `metrics.csv` row.
+const METRICS_COLUMNS: usize = 18;
 
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {

@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! portpilot-trainer train [--config F] [--out DIR] [--seed N] [--total-steps N] [--resume]
-//! portpilot-trainer baseline --algo ppo|sac|ddpg [--config F] [--out DIR] [--seed N] [--total-steps N]
+//! portpilot-trainer baseline --algo ppo|sac|ddpg [--config F] [--out DIR] [--seed N] [--total-steps N] [--resume]
 //! portpilot-trainer study [--config F] [--out DIR] [--quick] [--method ID]...
 //! portpilot-trainer eval --policy F (--stage S | --scenario FILE) --episodes N --seed S --json
 //! portpilot-trainer eval --controller vo (--stage S | --scenario FILE) --episodes N --seed S --json
@@ -105,6 +105,13 @@ enum Cmd {
         /// Agent steps (overrides the configuration's).
         #[arg(long)]
         total_steps: Option<u64>,
+        /// SAC, DDPG: continue from the newest valid checkpoint in OUT/checkpoints.
+        #[arg(long)]
+        resume: bool,
+        /// SAC, DDPG: stop after this many segments in this sitting (resume later with
+        /// --resume).
+        #[arg(long)]
+        max_segments: Option<u64>,
     },
     /// Evaluates a trained method deterministically (mean action), or a classical
     /// controller, and prints the metrics.
@@ -244,6 +251,8 @@ fn main() -> Result<()> {
             out,
             seed,
             total_steps,
+            resume,
+            max_segments,
         } => {
             let a = Algo::by_name(&algo).with_context(|| {
                 format!(
@@ -268,17 +277,32 @@ fn main() -> Result<()> {
             }
             let out = out.unwrap_or_else(|| PathBuf::from("runs").join(a.name()));
             let total = cfg.total_steps();
-            let o = runner::train_to_dir(&cfg, &out, &command, &mut |r| {
+            let o = runner::train_to_dir_with(
+                &cfg,
+                &out,
+                &command,
+                resume,
+                max_segments,
+                &mut |r| {
+                    eprintln!(
+                        "{:>9} steps ({:5.1} %) | success {:5.1} % collision {:5.1} % | return {:+.3} | {:.0} steps/s",
+                        r.steps,
+                        100.0 * r.steps as f64 / total.max(1) as f64,
+                        100.0 * r.success_rate,
+                        100.0 * r.collision_rate,
+                        r.mean_episode_reward,
+                        r.steps_per_sec
+                    );
+                },
+            )?;
+            let Some(o) = o else {
                 eprintln!(
-                    "{:>9} steps ({:5.1} %) | success {:5.1} % collision {:5.1} % | return {:+.3} | {:.0} steps/s",
-                    r.steps,
-                    100.0 * r.steps as f64 / total.max(1) as f64,
-                    100.0 * r.success_rate,
-                    100.0 * r.collision_rate,
-                    r.mean_episode_reward,
-                    r.steps_per_sec
+                    "stopped after {} segment(s), checkpointed in {}: continue with --resume",
+                    max_segments.unwrap_or(0),
+                    out.join(runner::CHECKPOINT_DIR).display()
                 );
-            })?;
+                return Ok(());
+            };
             let s = &o.summary;
             eprintln!(
                 "{} trained {} steps in {:.1} s ({:.0} steps/s); success {:.1} %; actor {}",

@@ -594,7 +594,10 @@ impl Study {
                             self.verbose,
                             &format!("training {} seed {seed} ({} steps)", m.id, b.total_steps()),
                         );
-                        runner::train_to_dir(&b, &out, &command, &mut |_| {})?.summary
+                        // A killed SAC or DDPG run continues from its checkpoint.
+                        runner::train_to_dir_with(&b, &out, &command, true, None, &mut |_| {})?
+                            .context("a baseline run stopped before its end")?
+                            .summary
                     }
                 };
                 TrainRecord {

@@ -708,3 +708,95 @@ fn bad_baseline_settings_are_refused_with_field_and_range() {
         assert!(SacConfig::from_toml(t).is_ok(), "{t:?}");
     }
 }
+
+/// Issue 19, item 9: SAC and DDPG runs had no checkpoints, so a killed run started
+/// over. Run in sittings of one segment each, with the newest checkpoint torn once (as
+/// a kill during its write would leave it), each resumes to the uninterrupted run: the
+/// same metrics rows (timing aside) and the same actor, bit for bit.
+#[test]
+fn sac_and_ddpg_runs_stopped_and_torn_resume_to_the_uninterrupted_run() {
+    // Four segments of 1 500 agent steps; SAC moves from 1a to 1b on the way.
+    let (total, every, batch, starts) = (6_000u64, 1_500u64, 64usize, 500u64);
+    let sac = SacConfig {
+        total_steps: total,
+        checkpoint_every: every,
+        stages: vec!["1a".into(), "1b".into()],
+        advance_window: 1,
+        advance_success: 0.0,
+        n_envs: 4,
+        buffer_size: 4_000,
+        batch_size: batch,
+        learning_starts: starts,
+        hidden: vec![16, 16],
+        log_every: 1_000,
+        ..SacConfig::default()
+    };
+    let ddpg = DdpgConfig {
+        total_steps: total,
+        checkpoint_every: every,
+        stages: vec!["1a".into()],
+        n_envs: 4,
+        buffer_size: 2_000,
+        batch_size: batch,
+        learning_starts: starts,
+        hidden: vec![16, 16],
+        noise: Noise::OrnsteinUhlenbeck {
+            theta: 0.15,
+            sigma: 0.2,
+        },
+        log_every: 1_000,
+        ..DdpgConfig::default()
+    };
+    for (name, cfg) in [
+        ("sac", BaselineConfig::Sac(sac)),
+        ("ddpg", BaselineConfig::Ddpg(ddpg)),
+    ] {
+        let straight = out_dir(&format!("{name}-straight"));
+        let a = runner::train_to_dir(&cfg, &straight, "test", &mut |_| {}).unwrap();
+        let killed = out_dir(&format!("{name}-sittings"));
+        let mut sittings = 0;
+        let b = loop {
+            sittings += 1;
+            assert!(sittings < 20, "{name}: no end");
+            let r = runner::train_to_dir_with(
+                &cfg,
+                &killed,
+                "test",
+                sittings > 1,
+                Some(1),
+                &mut |_| {},
+            )
+            .unwrap();
+            if let Some(o) = r {
+                break o;
+            }
+            if sittings == 2 {
+                let ck = killed.join(runner::CHECKPOINT_DIR);
+                let newest = portpilot_trainer::baselines::resume::list(&ck)[0].clone();
+                let bytes = std::fs::read(&newest).unwrap();
+                std::fs::write(&newest, &bytes[..bytes.len() / 2]).unwrap();
+            }
+        };
+        assert!(sittings >= 4, "{name}: {sittings} sittings");
+        if name == "sac" {
+            assert_eq!(
+                a.rows.last().map(|r| r.stage),
+                Some(1),
+                "resumed into stage 1b"
+            );
+        }
+        let strip = |rows: &[portpilot_trainer::baselines::MetricsRow]| -> Vec<_> {
+            rows.iter().map(|r| r.without_timing()).collect()
+        };
+        assert_eq!(strip(&a.rows), strip(&b.rows), "{name}: metrics rows");
+        let (pa, pb) = (a.actor.net().params(), b.actor.net().params());
+        assert!(
+            pa.iter()
+                .map(|x| x.to_bits())
+                .eq(pb.iter().map(|x| x.to_bits())),
+            "{name}: resumed actor differs from the uninterrupted run"
+        );
+        let _ = std::fs::remove_dir_all(&straight);
+        let _ = std::fs::remove_dir_all(&killed);
+    }
+}

@@ -13,6 +13,7 @@
 
 use super::mlp::{Activation, Init, Mlp, MlpCache};
 use super::replay::{Minibatch, Replay};
+use super::resume::{Learnt, Resume};
 use super::sac::{ParamCounts, mlp_params};
 use super::{
     ActorHead, BaselineError, MetricsRow, OffPolicy, RunSettings, TrainedActor, UpdateStats,
@@ -100,6 +101,10 @@ pub struct DdpgConfig {
     pub adam_eps: f32,
     /// Agent steps between metrics rows. Default 10 000.
     pub log_every: u64,
+    /// Agent steps per segment: each segment starts from worlds and generators seeded
+    /// from the run seed and its index, and the run is checkpointed at each boundary
+    /// (`crate::baselines::resume`). Default 100 000 (50 segments in 5 M steps).
+    pub checkpoint_every: u64,
     /// Reward weights and variant (the proposed method's defaults).
     pub reward: RewardConfig,
 }
@@ -134,6 +139,7 @@ impl Default for DdpgConfig {
             last_layer_scale: 3e-3,
             adam_eps: 1e-8,
             log_every: 10_000,
+            checkpoint_every: 100_000,
             reward: RewardConfig::default(),
         }
     }
@@ -450,6 +456,38 @@ impl OffPolicy for Ddpg {
     fn alpha(&self) -> f64 {
         0.0
     }
+
+    fn reseed(&mut self, seed: u64) {
+        self.rng = Pcg64::seed_from_u64(seed ^ 0xDD96_DD96);
+        self.ou.fill(0.0);
+    }
+
+    fn learnt(&self) -> Learnt {
+        let mut l = Learnt::default();
+        for net in [&self.actor, &self.actor_target, &self.q, &self.q_target] {
+            l.push_net(net);
+        }
+        l.push_adam(&self.actor_adam);
+        l.push_adam(&self.q_adam);
+        l.counters.push(self.grad_steps);
+        l
+    }
+
+    fn restore(&mut self, l: &Learnt) -> Result<(), BaselineError> {
+        let mut r = l.reader();
+        for net in [
+            &mut self.actor,
+            &mut self.actor_target,
+            &mut self.q,
+            &mut self.q_target,
+        ] {
+            r.net(net)?;
+        }
+        r.adam(&mut self.actor_adam)?;
+        r.adam(&mut self.q_adam)?;
+        self.grad_steps = r.counter()?;
+        r.done()
+    }
 }
 
 /// A finished DDPG run.
@@ -479,11 +517,32 @@ pub fn run_with(
     cfg: &DdpgConfig,
     on_row: &mut dyn FnMut(&MetricsRow),
 ) -> Result<DdpgRun, BaselineError> {
-    let mut ddpg = Ddpg::new(cfg)?;
-    let mut warmup = Pcg64::seed_from_u64(cfg.seed ^ 0x3A3A_0002);
-    let rows = super::train(cfg.settings(), &mut ddpg, &mut warmup, on_row)?;
+    let run = run_resumable(cfg, &Resume::default(), on_row)?;
     Ok(DdpgRun {
+        actor: run.actor,
+        rows: run.rows,
+    })
+}
+
+/// [`run_with`] with checkpoints (`crate::baselines::resume`): resumed from the newest
+/// one when `ck` asks, and possibly stopped early at a segment boundary
+/// (`Resume::max_segments_this_sitting`; then `finished` is false).
+///
+/// # Errors
+///
+/// As [`run`], and if a checkpoint cannot be written or was written by another
+/// configuration.
+pub fn run_resumable(
+    cfg: &DdpgConfig,
+    ck: &Resume,
+    on_row: &mut dyn FnMut(&MetricsRow),
+) -> Result<super::runner::Sitting, BaselineError> {
+    let mut ddpg = Ddpg::new(cfg)?;
+    let config = serde_json::to_value(cfg).map_err(|e| BaselineError::Config(e.to_string()))?;
+    let t = super::train(cfg.settings(), &config, &mut ddpg, 0x3A3A_0002, ck, on_row)?;
+    Ok(super::runner::Sitting {
         actor: ddpg.trained_actor(),
-        rows,
+        rows: t.rows,
+        finished: t.finished,
     })
 }

@@ -52,10 +52,12 @@ pub mod ddpg;
 pub mod mlp;
 pub mod ppo_mlp;
 pub mod replay;
+pub mod resume;
 pub mod runner;
 pub mod sac;
 
 pub use actor::{ActorFile, ActorFileError, ActorHead, TrainedActor};
+pub use resume::Resume;
 
 use crate::eval::{Pilot, PilotInput};
 use portpilot_protocol::{ACTION_DIM, ActionSpec, OBS_DIM};
@@ -103,7 +105,7 @@ impl std::error::Error for BaselineError {}
 
 /// One logged interval of a baseline run (plain PPO: one row per update; its critic is
 /// the value function and it has no temperature).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MetricsRow {
     /// Agent (USV decision) steps so far.
     pub steps: u64,
@@ -242,6 +244,7 @@ macro_rules! run_settings_of {
             learning_starts: c.learning_starts,
             gradient_steps: c.gradient_steps,
             log_every: c.log_every,
+            checkpoint_every: c.checkpoint_every,
             world: portpilot_sim::world::WorldConfig {
                 reward: c.reward,
                 ..portpilot_sim::world::WorldConfig::default()
@@ -266,6 +269,7 @@ pub(crate) struct RunSettings {
     pub learning_starts: u64,
     pub gradient_steps: usize,
     pub log_every: u64,
+    pub checkpoint_every: u64,
     pub world: WorldConfig,
 }
 
@@ -290,6 +294,7 @@ impl RunSettings {
         )?;
         int("gradient_steps", self.gradient_steps, 1, 1000)?;
         int("log_every", self.log_every, 1, 1 << 40)?;
+        int("checkpoint_every", self.checkpoint_every, 1, 1 << 40)?;
         real(
             "advance_success",
             self.advance_success,
@@ -360,6 +365,17 @@ pub(crate) trait OffPolicy {
     fn update(&mut self, replay: &Replay) -> UpdateStats;
     /// The current temperature (0 when the method has none).
     fn alpha(&self) -> f64;
+    /// Restarts every random stream from `seed` and every noise process from rest: the
+    /// start of a segment (see [`train`]).
+    fn reseed(&mut self, seed: u64);
+    /// Everything it has learnt: parameters, targets, optimiser state, counters.
+    fn learnt(&self) -> resume::Learnt;
+    /// Restores [`OffPolicy::learnt`]'s output.
+    ///
+    /// # Errors
+    ///
+    /// If the shapes do not fit this learner's configuration.
+    fn restore(&mut self, l: &resume::Learnt) -> Result<(), BaselineError>;
 }
 
 /// The batch simulator with the bookkeeping off-policy learning needs: transitions into
@@ -543,6 +559,55 @@ impl Collector {
         Ok(true)
     }
 
+    /// Starts segment `k`: the worlds of the current stage, the learner's generators and
+    /// (returned) the warm-up generator, all seeded from the run seed and `k`. Episodes
+    /// in flight end here, as at a time limit (their stored transitions bootstrap).
+    fn begin_segment(
+        &mut self,
+        k: u64,
+        learner: &mut dyn OffPolicy,
+        warmup_salt: u64,
+    ) -> rand_pcg::Pcg64 {
+        let seed = segment_seed(self.settings.seed, k);
+        self.batch.reseed(episode_seed(
+            self.settings.seed ^ SALT_TRAIN ^ SALT_SEGMENT,
+            self.stage as u64,
+            k,
+        ));
+        self.ep_return.fill(0.0);
+        self.timed_out.fill(false);
+        learner.reseed(seed);
+        rand::SeedableRng::seed_from_u64(seed ^ warmup_salt)
+    }
+
+    /// Takes up the counters and windows of a checkpoint, on its stage's worlds.
+    fn restore(&mut self, p: &resume::Progress) -> Result<(), BaselineError> {
+        if p.stage >= self.stages.len() {
+            return Err(BaselineError::Config(
+                "checkpoint stage index beyond the run's stages".into(),
+            ));
+        }
+        if p.stage != self.stage {
+            self.stage = p.stage;
+            self.batch = Self::make_batch(
+                &self.settings,
+                &mut self.maps,
+                self.stages[self.stage],
+                self.stage,
+            )?;
+            let n = self.batch.n_agents();
+            self.obs_before = vec![0.0; n * OBS_DIM];
+            self.ep_return = vec![0.0; n];
+            self.timed_out = vec![false; n];
+        }
+        self.batch.set_episode_indices(&p.world_episodes);
+        self.outcomes = p.outcomes.iter().copied().collect();
+        self.returns = p.returns.iter().copied().collect();
+        self.stage_window = p.stage_window.iter().copied().collect();
+        (self.episodes, self.timeouts) = (p.episodes, p.timeouts);
+        Ok(())
+    }
+
     fn success_rate(&self) -> f64 {
         rate(self.outcomes.iter().map(|o| o.0))
     }
@@ -582,19 +647,43 @@ pub(crate) fn uniform_actions<R: Rng + ?Sized>(rng: &mut R, out: &mut [f32]) {
     }
 }
 
+/// What a sitting of [`train`] ends with.
+#[derive(Debug, Clone)]
+pub(crate) struct Trained {
+    /// Every metrics row of the run so far.
+    pub rows: Vec<MetricsRow>,
+    /// Whether the run reached `total_steps` (else the sitting stopped at a segment
+    /// boundary, checkpointed, as `Resume::max_segments_this_sitting` asked).
+    pub finished: bool,
+}
+
+/// Salt of the segments' world seeds.
+const SALT_SEGMENT: u64 = 0x5E6E_0000_0000_0001;
+
+/// The seed of segment `k` of a run seeded `seed` (learners and warm-up salt it).
+pub(crate) fn segment_seed(seed: u64, k: u64) -> u64 {
+    seed.wrapping_add(k.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
 /// The shared training loop: warm-up with uniform actions, then explore with the
 /// learner's policy and take `gradient_steps` gradient steps per batch step; log every
-/// `log_every` agent steps.
+/// `log_every` agent steps. The run is cut into segments of `checkpoint_every` agent
+/// steps ([`resume`]): each starts from worlds, learner generators and a warm-up
+/// generator seeded from (run seed, stage, segment), and a checkpoint is written at
+/// each boundary when `ck.dir` is set, so a killed run resumed from it reproduces the
+/// uninterrupted one exactly. `config` is the run's configuration (a resumed run must
+/// have the same); `warmup_salt` salts the warm-up generator.
 pub(crate) fn train(
     settings: RunSettings,
+    config: &serde_json::Value,
     learner: &mut dyn OffPolicy,
-    warmup_rng: &mut rand_pcg::Pcg64,
+    warmup_salt: u64,
+    ck: &Resume,
     on_row: &mut dyn FnMut(&MetricsRow),
-) -> Result<Vec<MetricsRow>, BaselineError> {
+) -> Result<Trained, BaselineError> {
     settings.check()?;
     let mut env = Collector::new(settings.clone())?;
     let mut replay = Replay::new(settings.buffer_size, OBS_DIM, ACTION_DIM);
-    let mut actions = vec![0.0f32; env.n_agents() * ACTION_DIM];
     let mut rows = Vec::new();
     let (mut steps, mut grad_steps) = (0u64, 0u64);
     let mut next_log = settings.log_every;
@@ -602,15 +691,79 @@ pub(crate) fn train(
     // Interval accumulators.
     let (mut c_sum, mut a_sum, mut q_sum) = (0.0f64, 0.0f64, 0.0f64);
     let (mut c_n, mut a_n) = (0u64, 0u64);
-    let (mut t_last, mut steps_last, mut grads_last) = (Instant::now(), 0u64, 0u64);
+    let mut segment = 0u64;
+    if let (Some(dir), true) = (&ck.dir, ck.resume)
+        && let Some((path, c)) = resume::load_latest(dir, |p, e| {
+            eprintln!("skipping checkpoint {}: {e}", p.display());
+        })
+    {
+        let p = &c.progress;
+        if p.config != *config {
+            return Err(BaselineError::Config(format!(
+                "checkpoint {} was written with another configuration; resume with the same settings",
+                path.display()
+            )));
+        }
+        learner.restore(&c.learnt)?;
+        replay
+            .restore(&c.replay)
+            .map_err(|e| BaselineError::Config(format!("{}: {e}", path.display())))?;
+        env.restore(p)?;
+        (segment, steps, grad_steps, next_log) = (p.segment, p.steps, p.grad_steps, p.next_log);
+        rows.clone_from(&p.rows);
+        (c_sum, a_sum, q_sum, c_n, a_n) = p.sums;
+        (env_s, upd_s) = p.seconds;
+    }
+    let mut warmup = env.begin_segment(segment, learner, warmup_salt);
+    let mut actions = vec![0.0f32; env.n_agents() * ACTION_DIM];
+    let mut sitting_segments = 0u64;
+    let (mut t_last, mut steps_last, mut grads_last) = (Instant::now(), steps, grad_steps);
     while steps < settings.total_steps {
+        if steps >= (segment + 1).saturating_mul(settings.checkpoint_every) {
+            segment += 1;
+            sitting_segments += 1;
+            if let Some(dir) = &ck.dir {
+                let c = resume::OffPolicyCheckpoint {
+                    progress: resume::Progress {
+                        config: config.clone(),
+                        segment,
+                        steps,
+                        grad_steps,
+                        next_log,
+                        stage: env.stage,
+                        episodes: env.episodes,
+                        timeouts: env.timeouts,
+                        outcomes: env.outcomes.iter().copied().collect(),
+                        returns: env.returns.iter().copied().collect(),
+                        stage_window: env.stage_window.iter().copied().collect(),
+                        rows: rows.clone(),
+                        sums: (c_sum, a_sum, q_sum, c_n, a_n),
+                        seconds: (env_s, upd_s),
+                        world_episodes: env.batch.episode_indices(),
+                    },
+                    learnt: learner.learnt(),
+                    replay: replay.to_parts(),
+                };
+                resume::save(dir, &c)?;
+            }
+            if ck
+                .max_segments_this_sitting
+                .is_some_and(|m| sitting_segments >= m)
+            {
+                return Ok(Trained {
+                    rows,
+                    finished: false,
+                });
+            }
+            warmup = env.begin_segment(segment, learner, warmup_salt);
+        }
         let t0 = Instant::now();
         let n = env.n_agents();
         if actions.len() != n * ACTION_DIM {
             actions = vec![0.0; n * ACTION_DIM];
         }
         if steps < settings.learning_starts {
-            uniform_actions(warmup_rng, &mut actions);
+            uniform_actions(&mut warmup, &mut actions);
         } else {
             learner.explore(
                 &env.batch.obs[..n * OBS_DIM],
@@ -668,7 +821,10 @@ pub(crate) fn train(
             (t_last, steps_last, grads_last) = (Instant::now(), steps, grad_steps);
         }
     }
-    Ok(rows)
+    Ok(Trained {
+        rows,
+        finished: true,
+    })
 }
 
 /// Writes `[obs_r, act_r]` rows into a critic's input `x [rows, O + A]`.
@@ -704,6 +860,7 @@ mod tests {
             learning_starts: 0,
             gradient_steps: 1,
             log_every: 1,
+            checkpoint_every: 1 << 40,
             world: WorldConfig::default(),
         };
         let mut env = Collector::new(settings).unwrap();

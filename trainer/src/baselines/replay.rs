@@ -171,3 +171,68 @@ impl Replay {
         }
     }
 }
+
+/// Everything a [`Replay`] holds, for a checkpoint: the filled slots of each array (all
+/// of them once the ring is full) and the ring's counters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayParts {
+    /// Capacity, transitions.
+    pub capacity: usize,
+    /// Transitions held.
+    pub len: usize,
+    /// Next slot written.
+    pub head: usize,
+    /// Transitions ever pushed.
+    pub pushed: u64,
+    /// `[obs, act, rew, next_obs, terminal]`, each cut to the `len` filled slots.
+    pub arrays: [Vec<f32>; 5],
+}
+
+impl Replay {
+    /// The buffer's contents and counters.
+    pub fn to_parts(&self) -> ReplayParts {
+        let (n, o, a) = (self.len, self.obs_dim, self.act_dim);
+        ReplayParts {
+            capacity: self.capacity,
+            len: self.len,
+            head: self.head,
+            pushed: self.pushed,
+            arrays: [
+                self.obs[..n * o].to_vec(),
+                self.act[..n * a].to_vec(),
+                self.rew[..n].to_vec(),
+                self.next_obs[..n * o].to_vec(),
+                self.terminal[..n].to_vec(),
+            ],
+        }
+    }
+
+    /// Restores `parts` into this buffer (of the same capacity and widths).
+    ///
+    /// # Errors
+    ///
+    /// A description of the mismatch, if the parts do not fit this buffer.
+    pub fn restore(&mut self, parts: &ReplayParts) -> Result<(), &'static str> {
+        let (n, o, a) = (parts.len, self.obs_dim, self.act_dim);
+        let [obs, act, rew, next, term] = &parts.arrays;
+        let fits = parts.capacity == self.capacity
+            && n <= self.capacity
+            && parts.head < self.capacity
+            && (n == self.capacity || parts.head == n)
+            && obs.len() == n * o
+            && act.len() == n * a
+            && rew.len() == n
+            && next.len() == n * o
+            && term.len() == n;
+        if !fits {
+            return Err("replay contents do not fit the configured buffer");
+        }
+        self.obs[..n * o].copy_from_slice(obs);
+        self.act[..n * a].copy_from_slice(act);
+        self.rew[..n].copy_from_slice(rew);
+        self.next_obs[..n * o].copy_from_slice(next);
+        self.terminal[..n].copy_from_slice(term);
+        (self.len, self.head, self.pushed) = (n, parts.head, parts.pushed);
+        Ok(())
+    }
+}

@@ -196,9 +196,25 @@ pub struct BaselineOutput {
     pub actor: TrainedActor,
 }
 
+/// One sitting of a run: the actor and the metrics rows so far, and whether the run
+/// reached its step budget.
+#[derive(Debug, Clone)]
+pub struct Sitting {
+    /// The trained (so far) policy.
+    pub actor: TrainedActor,
+    /// Every metrics row of the run so far.
+    pub rows: Vec<MetricsRow>,
+    /// Whether the run is complete.
+    pub finished: bool,
+}
+
+/// The directory of a run's checkpoints under its output directory.
+pub const CHECKPOINT_DIR: &str = "checkpoints";
+
 /// Trains `cfg`'s algorithm and writes the run's files into `out` (created if needed):
 /// the actor, the metrics, then the summary. `on_row` sees every metrics row as it is
-/// logged; `command` is recorded as provenance.
+/// logged; `command` is recorded as provenance. SAC and DDPG checkpoint into
+/// `out/checkpoints` at every segment boundary ([`super::resume`]).
 ///
 /// # Errors
 ///
@@ -210,23 +226,51 @@ pub fn train_to_dir(
     command: &str,
     on_row: &mut dyn FnMut(&MetricsRow),
 ) -> Result<BaselineOutput, BaselineError> {
+    train_to_dir_with(cfg, out, command, false, None, on_row)?
+        .ok_or_else(|| BaselineError::Io("the run stopped before its end".into()))
+}
+
+/// [`train_to_dir`], continuing a killed SAC or DDPG run from its newest valid checkpoint
+/// when `resume` (plain PPO has no checkpoints and starts afresh), and stopping after
+/// `max_segments` segments of this sitting if given (then nothing but checkpoints is
+/// written and the result is `None`). A resumed run ends exactly where the uninterrupted
+/// one does.
+///
+/// # Errors
+///
+/// As [`train_to_dir`], and if a checkpoint was written by another configuration.
+pub fn train_to_dir_with(
+    cfg: &BaselineConfig,
+    out: &Path,
+    command: &str,
+    resume: bool,
+    max_segments: Option<u64>,
+    on_row: &mut dyn FnMut(&MetricsRow),
+) -> Result<Option<BaselineOutput>, BaselineError> {
     let io = |p: &Path, e: std::io::Error| BaselineError::Io(format!("{}: {e}", p.display()));
     std::fs::create_dir_all(out).map_err(|e| io(out, e))?;
     let t0 = Instant::now();
-    let (actor, rows) = match cfg {
+    let ck = super::Resume {
+        dir: Some(out.join(CHECKPOINT_DIR)),
+        resume,
+        max_segments_this_sitting: max_segments,
+    };
+    let sitting = match cfg {
         BaselineConfig::Ppo(c) => {
             let r = ppo_mlp::run_with(c, on_row)?;
-            (r.actor, r.rows)
+            Sitting {
+                actor: r.actor,
+                rows: r.rows,
+                finished: true,
+            }
         }
-        BaselineConfig::Sac(c) => {
-            let r = sac::run_with(c, on_row)?;
-            (r.actor, r.rows)
-        }
-        BaselineConfig::Ddpg(c) => {
-            let r = ddpg::run_with(c, on_row)?;
-            (r.actor, r.rows)
-        }
+        BaselineConfig::Sac(c) => sac::run_resumable(c, &ck, on_row)?,
+        BaselineConfig::Ddpg(c) => ddpg::run_resumable(c, &ck, on_row)?,
     };
+    if !sitting.finished {
+        return Ok(None);
+    }
+    let (actor, rows) = (sitting.actor, sitting.rows);
     let wall_s = t0.elapsed().as_secs_f64();
     let last = rows.last();
     let steps = last.map_or(0, |r| r.steps);
@@ -264,12 +308,12 @@ pub fn train_to_dir(
     let json = serde_json::to_string_pretty(&summary)
         .map_err(|e| BaselineError::Io(format!("summary: {e}")))?;
     write_atomic(&summary_path, json.as_bytes()).map_err(|e| io(&summary_path, e))?;
-    Ok(BaselineOutput {
+    Ok(Some(BaselineOutput {
         summary,
         rows,
         actor_path,
         actor: file.actor,
-    })
+    }))
 }
 
 /// The summary of the finished run in `out`, if there is one (its `summary.json` parses

@@ -19,6 +19,7 @@
 
 use super::mlp::{Activation, Init, Mlp, MlpCache};
 use super::replay::{Minibatch, Replay};
+use super::resume::{Learnt, Resume};
 use super::{
     ActorHead, BaselineError, MetricsRow, OffPolicy, RunSettings, TrainedActor, UpdateStats,
     fill_state_action,
@@ -101,6 +102,10 @@ pub struct SacConfig {
     pub adam_eps: f32,
     /// Agent steps between metrics rows. Default 10 000.
     pub log_every: u64,
+    /// Agent steps per segment: each segment starts from worlds and generators seeded
+    /// from the run seed and its index, and the run is checkpointed at each boundary
+    /// (`crate::baselines::resume`). Default 100 000 (50 segments in 5 M steps).
+    pub checkpoint_every: u64,
     /// Reward weights and variant (the proposed method's defaults).
     pub reward: RewardConfig,
 }
@@ -138,6 +143,7 @@ impl Default for SacConfig {
             init: Init::FanInUniform,
             adam_eps: 1e-8,
             log_every: 10_000,
+            checkpoint_every: 100_000,
             reward: RewardConfig::default(),
         }
     }
@@ -594,6 +600,51 @@ impl OffPolicy for Sac {
     fn alpha(&self) -> f64 {
         f64::from(Sac::alpha(self))
     }
+
+    fn reseed(&mut self, seed: u64) {
+        self.rng = Pcg64::seed_from_u64(seed ^ 0x5AC0_5AC0);
+    }
+
+    fn learnt(&self) -> Learnt {
+        let mut l = Learnt::default();
+        for net in [
+            &self.actor,
+            &self.q[0],
+            &self.q[1],
+            &self.q_target[0],
+            &self.q_target[1],
+        ] {
+            l.push_net(net);
+        }
+        for adam in [
+            &self.actor_adam,
+            &self.q_adam[0],
+            &self.q_adam[1],
+            &self.alpha_adam,
+        ] {
+            l.push_adam(adam);
+        }
+        l.arrays.push(self.log_alpha.to_vec());
+        l.counters.push(self.grad_steps);
+        l
+    }
+
+    fn restore(&mut self, l: &Learnt) -> Result<(), BaselineError> {
+        let mut r = l.reader();
+        r.net(&mut self.actor)?;
+        let [q0, q1] = &mut self.q;
+        let [t0, t1] = &mut self.q_target;
+        for net in [q0, q1, t0, t1] {
+            r.net(net)?;
+        }
+        let [a0, a1] = &mut self.q_adam;
+        for adam in [&mut self.actor_adam, a0, a1, &mut self.alpha_adam] {
+            r.adam(adam)?;
+        }
+        r.floats(&mut self.log_alpha)?;
+        self.grad_steps = r.counter()?;
+        r.done()
+    }
 }
 
 /// A finished SAC run.
@@ -623,11 +674,32 @@ pub fn run_with(
     cfg: &SacConfig,
     on_row: &mut dyn FnMut(&MetricsRow),
 ) -> Result<SacRun, BaselineError> {
-    let mut sac = Sac::new(cfg)?;
-    let mut warmup = Pcg64::seed_from_u64(cfg.seed ^ 0x3A3A_0001);
-    let rows = super::train(cfg.settings(), &mut sac, &mut warmup, on_row)?;
+    let run = run_resumable(cfg, &Resume::default(), on_row)?;
     Ok(SacRun {
+        actor: run.actor,
+        rows: run.rows,
+    })
+}
+
+/// [`run_with`] with checkpoints (`crate::baselines::resume`): resumed from the newest
+/// one when `ck` asks, and possibly stopped early at a segment boundary
+/// (`Resume::max_segments_this_sitting`; then `finished` is false).
+///
+/// # Errors
+///
+/// As [`run`], and if a checkpoint cannot be written or was written by another
+/// configuration.
+pub fn run_resumable(
+    cfg: &SacConfig,
+    ck: &Resume,
+    on_row: &mut dyn FnMut(&MetricsRow),
+) -> Result<super::runner::Sitting, BaselineError> {
+    let mut sac = Sac::new(cfg)?;
+    let config = serde_json::to_value(cfg).map_err(|e| BaselineError::Config(e.to_string()))?;
+    let t = super::train(cfg.settings(), &config, &mut sac, 0x3A3A_0001, ck, on_row)?;
+    Ok(super::runner::Sitting {
         actor: sac.trained_actor(),
-        rows,
+        rows: t.rows,
+        finished: t.finished,
     })
 }

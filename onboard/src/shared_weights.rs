@@ -271,12 +271,13 @@ pub fn share(autopilot: &mut Autopilot, dir: &Path) -> Result<PathBuf, ShareErro
     let floats = autopilot.network().packed();
     let bytes = to_bytes(floats);
     let path = path_for_bytes(dir, &bytes);
-    if let Some(m) = attach(&path, bytes.len())? {
-        if autopilot.share_packed_weights(Arc::new(m)).is_ok() {
-            return Ok(path);
-        }
-        // A sealed copy of other weights under this name (a stale link whose descriptor
-        // number was reused, or a name collision): publish the right one in its place.
+    // A sealed copy of other weights under this name (a stale link whose descriptor
+    // number was reused, or a name collision) is passed over: the right one is
+    // published in its place.
+    if let Some(m) = attach(&path, bytes.len())?
+        && autopilot.share_packed_weights(Arc::new(m)).is_ok()
+    {
+        return Ok(path);
     }
     let mapped = publish(&path, &bytes)?;
     autopilot

@@ -85,10 +85,11 @@ mod tests {
     /// it, and the check fails.
     #[test]
     fn a_nan_error_fails_the_accuracy_checks() {
+        let passes = |w: f64| w < 3e-7;
         let w = [1e-9, f64::NAN, 2e-9].into_iter().fold(0.0, worse);
-        assert!(w.is_nan() && !(w < 3e-7));
+        assert!(w.is_nan() && !passes(w));
         assert!(worse(f64::NAN, 1.0).is_nan(), "NaN stays");
-        assert!(!(worse(0.0, f64::INFINITY) < 3e-7));
+        assert!(!passes(worse(0.0, f64::INFINITY)));
         assert_eq!(worse(1e-9, 2e-9), 2e-9);
         assert_eq!([1e-9, 2e-9].into_iter().fold(0.0, f64::max), 2e-9);
         assert_eq!(

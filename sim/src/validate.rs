@@ -309,7 +309,8 @@ mod tests {
     #[test]
     fn stages_with_bad_fields_are_refused_by_name() {
         let base = crate::stage::by_name("2b").unwrap().clone();
-        let cases: [(fn(&mut Stage), &str); 8] = [
+        type Edit = fn(&mut Stage);
+        let cases: [(Edit, &str); 8] = [
             (|s| s.usvs = 0, "stage 2b: usvs"),
             (|s| s.targets = 64, "stage 2b: targets"),
             (|s| s.behaviours = [0.0; 3], "stage 2b: behaviours"),

@@ -191,7 +191,7 @@ impl Grid {
         // Cells per side as u64 (a float too large saturates), their product checked.
         let side = |len: f64| ((len / cs).ceil() as u64).saturating_add(2).max(1);
         let (sx, sy) = (side(ext.width()), side(ext.height()));
-        let cells = sx.checked_mul(sy).unwrap_or(u64::MAX);
+        let cells = sx.saturating_mul(sy);
         if !(cs > 0.0 && cells <= MAX_GRID_CELLS) {
             return Err(MapError::GridTooLarge {
                 width_m: ext.width(),

@@ -151,7 +151,8 @@ fn kill_campaign(updates: u64, kills: usize, seed: u64) -> Vec<u64> {
     let t0 = Instant::now();
     let st = train(&cfg, &straight, false).status().unwrap();
     assert!(st.success(), "the uninterrupted run failed");
-    // Kill moments spread over about four updates' time after a (re)start.
+    // Kill moments spread over about three updates' time after a (re)start (a sitting
+    // also spends some of it starting up, so runs advance by under two updates a kill).
     let per_update = t0.elapsed().as_secs_f64() / updates as f64;
     let killed = dir.join("killed");
     let mut rng = Rng(seed);
@@ -161,7 +162,7 @@ fn kill_campaign(updates: u64, kills: usize, seed: u64) -> Vec<u64> {
         sittings += 1;
         assert!(sittings < 50 * kills, "the run made no progress");
         let mut child = train(&cfg, &killed, sittings > 1).spawn().unwrap();
-        let wait = Duration::from_secs_f64(rng.unit() * 4.0 * per_update);
+        let wait = Duration::from_secs_f64(rng.unit() * 3.0 * per_update);
         std::thread::sleep(wait);
         if child.try_wait().unwrap().is_some() {
             // It finished before its kill moment: start over from an earlier point.
@@ -189,7 +190,7 @@ fn kill_campaign(updates: u64, kills: usize, seed: u64) -> Vec<u64> {
 /// summary and metrics of the run that was never interrupted.
 #[test]
 fn twenty_sigkills_of_a_training_run_resume_to_the_uninterrupted_result() {
-    let at = kill_campaign(60, 20, 19);
+    let at = kill_campaign(90, 20, 19);
     let _ = writeln!(std::io::stderr(), "kills at checkpointed updates {at:?}");
     let spread = at.iter().collect::<std::collections::BTreeSet<_>>().len();
     assert!(spread >= 5, "kills bunched at {at:?}");

@@ -21,6 +21,7 @@ pub mod sensor_quality;
 pub mod sensors;
 pub mod stage;
 pub mod traffic;
+pub mod validate;
 pub mod vessel;
 pub mod world;
 

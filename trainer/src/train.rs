@@ -152,6 +152,7 @@ impl Run {
             scheduler: Scheduler::new(&cfg),
             transitions: Vec::new(),
             elapsed_s: 0.0,
+            world_episodes: None,
         };
         let ck_dir = opts.out.join("checkpoints");
         if opts.resume {
@@ -301,9 +302,10 @@ impl Run {
         )
     }
 
-    fn checkpoint(&self) -> Result<()> {
+    fn checkpoint(&self, current: Option<&StageBuffers>) -> Result<()> {
         let mut state = self.state.clone();
         state.adam_step = self.adams[0].state.step;
+        state.world_episodes = current.map(|c| (c.stage.clone(), c.batch.episode_indices()));
         let nets = self
             .nets
             .iter()
@@ -325,21 +327,28 @@ impl Run {
         std::fs::create_dir_all(&self.opts.out)
             .with_context(|| format!("creating {}", self.opts.out.display()))?;
         let metrics_path = self.opts.out.join("metrics.csv");
-        // A resumed run drops the rows logged after its checkpoint: they are redone.
+        // A resumed run drops the rows logged after its checkpoint: they are redone. Only
+        // whole rows are kept (a kill may have torn the last one anywhere, even inside its
+        // update number), each update once, in order.
         if let Ok(old) = std::fs::read_to_string(&metrics_path) {
             let done = self.state.updates;
-            let kept: String = old
-                .lines()
-                .enumerate()
-                .filter(|(i, l)| {
-                    *i == 0
-                        || l.split(',')
-                            .next()
-                            .and_then(|u| u.parse::<u64>().ok())
-                            .is_some_and(|u| u <= done)
-                })
-                .map(|(_, l)| format!("{l}\n"))
-                .collect();
+            let mut kept = String::new();
+            let mut next = 1u64;
+            for (i, l) in old.split_inclusive('\n').enumerate() {
+                let Some(row) = l.strip_suffix('\n') else {
+                    break;
+                };
+                if i == 0 {
+                    kept.push_str(l);
+                    continue;
+                }
+                let whole = row.split(',').count() == METRICS_COLUMNS;
+                let update = row.split(',').next().and_then(|u| u.parse::<u64>().ok());
+                if whole && update == Some(next) && next <= done {
+                    kept.push_str(l);
+                    next += 1;
+                }
+            }
             checkpoint::write_atomic(&metrics_path, kept.as_bytes())?;
         }
         let mut metrics = std::fs::OpenOptions::new()
@@ -347,10 +356,7 @@ impl Run {
             .append(true)
             .open(&metrics_path)?;
         if metrics.metadata()?.len() == 0 {
-            writeln!(
-                metrics,
-                "update,steps,stage,episodes,success_rate,collision_rate,mean_reward,pg_loss,v_loss,entropy,approx_kl,clipfrac,grad_norm,lr,steps_per_sec,sim_s,infer_s,update_s"
-            )?;
+            metrics.write_all(format!("{METRICS_HEADER}\n").as_bytes())?;
         }
         let sitting = Instant::now();
         let elapsed0 = self.state.elapsed_s;
@@ -389,7 +395,14 @@ impl Run {
             if current.as_ref().is_none_or(|c| c.stage != stage_name) {
                 let st = portpilot_sim::stage::by_name(&stage_name)
                     .with_context(|| format!("unknown stage {stage_name}"))?;
-                let batch = self.batch_for(st)?;
+                let mut batch = self.batch_for(st)?;
+                // Resumed on the stage the checkpoint's worlds were running: carry on
+                // their episode counts, as the uninterrupted run's worlds do.
+                if let Some((s, counts)) = self.state.world_episodes.take()
+                    && s == stage_name
+                {
+                    batch.set_episode_indices(&counts);
+                }
                 let n = batch.n_agents();
                 let t = (self.cfg.buffer_size.div_ceil(n)).div_ceil(l) * l;
                 let rollout = Rollout::new(t, n, l, d.h);
@@ -529,6 +542,7 @@ impl Run {
                 ));
             }
             let stats = combine(&per_net);
+            self.stop_if_diverged(&stats)?;
             let upd_s = tu.elapsed().as_secs_f64();
             self.time.simulation_s += sim_s;
             self.time.inference_s += inf_s;
@@ -540,9 +554,9 @@ impl Run {
             let sps = valid_steps as f64 / iter_s.max(1e-9);
             // 4. Log.
             let sch = &self.state.scheduler;
-            writeln!(
-                metrics,
-                "{},{},{},{},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.4},{:.4},{:.3e},{:.0},{:.3},{:.3},{:.3}",
+            // One write per row: a kill leaves whole rows and at most one torn last one.
+            let row = format!(
+                "{},{},{},{},{:.4},{:.4},{:.5},{:.5},{:.5},{:.4},{:.5},{:.4},{:.4},{:.3e},{:.0},{:.3},{:.3},{:.3}\n",
                 self.state.updates,
                 self.state.steps,
                 stage_name,
@@ -561,7 +575,8 @@ impl Run {
                 sim_s,
                 inf_s,
                 upd_s
-            )?;
+            );
+            metrics.write_all(row.as_bytes())?;
             let pct = 100.0 * self.state.steps as f64 / self.cfg.total_steps as f64;
             let line = format!(
                 "update {:4} | {:>9} steps ({pct:5.1} %) | stage {:>3} | success {:5.1} % collision {:5.1} % | reward/step {:+.4} | kl {:.4} | {:.0} steps/s",
@@ -617,7 +632,7 @@ impl Run {
                 .is_multiple_of(self.cfg.checkpoint_every.max(1))
             {
                 let tc = Instant::now();
-                self.checkpoint()?;
+                self.checkpoint(current.as_ref())?;
                 self.time.other_s += tc.elapsed().as_secs_f64();
             }
         }
@@ -625,7 +640,7 @@ impl Run {
             eprintln!();
         }
         self.state.elapsed_s = elapsed0 + sitting.elapsed().as_secs_f64();
-        self.checkpoint()?;
+        self.checkpoint(current.as_ref())?;
         let (policy_path, slot_policies) = self.write_policies()?;
         let sch = &self.state.scheduler;
         let summary = RunSummary {
@@ -652,6 +667,37 @@ impl Run {
             serde_json::to_string_pretty(&summary)?.as_bytes(),
         )?;
         Ok(summary)
+    }
+
+    /// Stops the run (an error naming what went non-finite, and the checkpoint that is
+    /// kept) when this update's loss or gradients, or any network's weights or
+    /// optimiser state, are not finite: a NaN network passes every CRC, and saving it
+    /// would prune the last good checkpoints.
+    fn stop_if_diverged(&self, stats: &UpdateStats) -> Result<()> {
+        let what = stats.non_finite.or_else(|| {
+            let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+            self.nets.iter().zip(&self.adams).find_map(|(p, a)| {
+                if !finite(p.as_slice()) {
+                    Some("weights")
+                } else if !(finite(&a.state.m) && finite(&a.state.v)) {
+                    Some("optimiser state")
+                } else {
+                    None
+                }
+            })
+        });
+        let Some(what) = what else {
+            return Ok(());
+        };
+        let ck = self.opts.out.join("checkpoints");
+        let kept = match checkpoint::list(&ck).first() {
+            Some(p) => format!("the last finite checkpoint, {}, is kept", p.display()),
+            None => "no checkpoint had been written".to_string(),
+        };
+        anyhow::bail!(
+            "training diverged at update {}: the {what} went non-finite; stopped without saving ({kept}). Lower learning_rate or check the configuration",
+            self.state.updates + 1
+        )
     }
 
     /// Writes the policy file (shared), or each slot's policy file and their manifest
@@ -719,6 +765,7 @@ fn combine(per_net: &[UpdateStats]) -> UpdateStats {
     let total: usize = per_net.iter().map(|s| s.minibatches).sum();
     let mut out = UpdateStats {
         minibatches: total,
+        non_finite: per_net.iter().find_map(|s| s.non_finite),
         ..UpdateStats::default()
     };
     let w = |s: &UpdateStats| s.minibatches as f32 / total.max(1) as f32;
@@ -734,6 +781,12 @@ fn combine(per_net: &[UpdateStats]) -> UpdateStats {
     }
     out
 }
+
+/// The header of `metrics.csv`.
+pub const METRICS_HEADER: &str = "update,steps,stage,episodes,success_rate,collision_rate,mean_reward,pg_loss,v_loss,entropy,approx_kl,clipfrac,grad_norm,lr,steps_per_sec,sim_s,infer_s,update_s";
+
+/// Columns of a `metrics.csv` row.
+const METRICS_COLUMNS: usize = 18;
 
 /// The output directory's policy path.
 pub fn policy_path(out: &Path) -> PathBuf {
@@ -760,4 +813,71 @@ pub struct SlotsManifest {
     pub format: String,
     /// Policy file of each slot's network, in slot order.
     pub slots: Vec<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Curriculum;
+
+    fn tiny() -> TrainConfig {
+        TrainConfig {
+            total_steps: 8 * 2048,
+            n_envs: 2,
+            buffer_size: 2048,
+            batch_size: 512,
+            epochs: 1,
+            hidden: 8,
+            encoder: 0,
+            fc: [8, 8],
+            curriculum: Curriculum::Fixed,
+            fixed_stage: "1a".into(),
+            checkpoint_every: 1,
+            ..TrainConfig::default()
+        }
+    }
+
+    /// Issue 19, item 3: a run whose weights go non-finite used to train on, saving NaN
+    /// checkpoints that passed their CRC and pruned the good ones. It stops at the first
+    /// non-finite update, saying what diverged, and the last finite checkpoint stays.
+    #[test]
+    fn a_run_that_goes_non_finite_stops_and_keeps_its_last_finite_checkpoint() {
+        let out = std::env::temp_dir().join(format!("portpilot-diverge-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let opts = |resume, max| RunOptions {
+            out: out.clone(),
+            resume,
+            command: "test".into(),
+            max_updates_this_sitting: max,
+            verbose: false,
+        };
+        Run::new(tiny(), opts(false, Some(2)))
+            .unwrap()
+            .run()
+            .unwrap();
+        let ck_dir = out.join("checkpoints");
+        let before = checkpoint::list(&ck_dir);
+        // The first sitting's outputs go; the failed sitting must not write new ones.
+        std::fs::remove_file(policy_path(&out)).unwrap();
+        let mut run = Run::new(tiny(), opts(true, None)).unwrap();
+        assert_eq!(run.state().updates, 2);
+        // One of Adam's second moments goes NaN (as an overflowing gradient leaves it):
+        // the next step writes NaN into a weight.
+        run.adams[0].state.v[0] = f32::NAN;
+        let e = run.run().unwrap_err().to_string();
+        assert!(e.contains("diverged at update 3"), "{e}");
+        assert!(e.contains("checkpoint-00000002.ppck"), "{e}");
+        assert_eq!(
+            checkpoint::list(&ck_dir),
+            before,
+            "no checkpoint written or pruned"
+        );
+        let (_, ck) = checkpoint::load_latest(&ck_dir, |_, _| {}).unwrap();
+        assert!(ck.is_finite() && ck.state.updates == 2);
+        assert!(
+            !policy_path(&out).exists(),
+            "no policy written from NaN weights"
+        );
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

@@ -26,6 +26,16 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::time::Instant;
 
+/// The larger of two errors, and NaN if either is: `f64::max` drops a NaN, so a NaN
+/// result would read as an error of 0 and pass the check.
+fn worse(worst: f64, err: f64) -> f64 {
+    if err.is_nan() || err > worst {
+        err
+    } else {
+        worst
+    }
+}
+
 struct Counting;
 
 thread_local! {
@@ -146,7 +156,7 @@ fn mlp_backward_matches_finite_differences_of_an_f64_reference() {
                 - reference_loss(&sizes, act, &pm, &x64, &c64))
                 / (2.0 * h);
             let err = (f64::from(grads[k]) - fd).abs() / (1.0 + fd.abs());
-            worst = worst.max(err);
+            worst = worse(worst, err);
         }
         for k in 0..x64.len() {
             let (mut xp, mut xm) = (x64.clone(), x64.clone());
@@ -156,7 +166,7 @@ fn mlp_backward_matches_finite_differences_of_an_f64_reference() {
                 - reference_loss(&sizes, act, &p64, &xm, &c64))
                 / (2.0 * h);
             let err = (f64::from(d_in[k]) - fd).abs() / (1.0 + fd.abs());
-            worst = worst.max(err);
+            worst = worse(worst, err);
         }
         assert!(worst < 1e-4, "{act:?}: worst gradient error {worst:.2e}");
         // Accumulation: a second backward adds the same gradient again.
@@ -350,8 +360,10 @@ fn mlp_kernels_and_gradient_steps_do_not_allocate_once_sized() {
 
 #[test]
 fn configs_read_from_toml_with_defaults_and_refuse_unknown_keys() {
-    let s =
-        SacConfig::from_toml("total_steps = 1000\nstages = [\"1a\"]\nhidden = [64, 64]\n").unwrap();
+    let s = SacConfig::from_toml(
+        "total_steps = 1000\nlearning_starts = 100\nstages = [\"1a\"]\nhidden = [64, 64]\n",
+    )
+    .unwrap();
     assert_eq!(s.total_steps, 1000);
     assert_eq!(s.hidden, vec![64, 64]);
     assert_eq!((s.batch_size, s.tau, s.gamma), (256, 0.005, 0.99));
@@ -644,5 +656,147 @@ fn throughput_at_matched_capacity() {
             last.update_seconds,
             last.grad_steps as f64 / last.update_seconds
         );
+    }
+}
+
+/// Issue 19, item 3: every baseline setting is checked before a run starts, and the
+/// refusal names the field, the value and the accepted range.
+#[test]
+fn bad_baseline_settings_are_refused_with_field_and_range() {
+    let sac = |t: &str| SacConfig::from_toml(t).unwrap_err().to_string();
+    let ddpg = |t: &str| DdpgConfig::from_toml(t).unwrap_err().to_string();
+    let ppo = |t: &str| PpoMlpConfig::from_toml(t).unwrap_err().to_string();
+    let cases: [(String, &str); 15] = [
+        (
+            sac("tau = -0.5"),
+            "`tau` = -0.5 is outside its accepted range (0, 1]",
+        ),
+        (sac("actor_lr = nan"), "`actor_lr` = NaN"),
+        (sac("target_entropy = inf"), "`target_entropy` = inf"),
+        (sac("hidden = []"), "`hidden` = []"),
+        (
+            sac("hidden = [64, 5000]"),
+            "`hidden[1]` = 5000 is outside its accepted range [1, 4096]",
+        ),
+        (
+            sac("buffer_size = 100\nbatch_size = 256"),
+            "`buffer_size` = 100",
+        ),
+        (sac("stages = [\"9z\"]"), "`stages[0]` = `9z`"),
+        (sac("[reward]\nsuccess = -1.0"), "`reward.success` = -1"),
+        (
+            ddpg("noise = { gaussian = { sigma = -1.0 } }"),
+            "`noise.sigma` = -1",
+        ),
+        (ddpg("last_layer_scale = 0.0"), "`last_layer_scale` = 0"),
+        (ddpg("gradient_steps = 0"), "`gradient_steps` = 0"),
+        (
+            ddpg("total_steps = 1000"),
+            "`learning_starts` = 10000 is outside its accepted range [0, 1000]",
+        ),
+        (
+            ppo("max_grad_norm = -0.5"),
+            "`max_grad_norm` = -0.5 is outside its accepted range (0, 1000000]",
+        ),
+        (ppo("ent_coef = nan"), "`ent_coef` = NaN"),
+        (ppo("hidden = [128, 0]"), "`hidden[1]` = 0"),
+    ];
+    for (got, want) in cases {
+        assert!(got.contains(want), "{got:?} should say {want:?}");
+    }
+    for t in ["", "tau = 1.0", "hidden = [4096]"] {
+        assert!(SacConfig::from_toml(t).is_ok(), "{t:?}");
+    }
+}
+
+/// Issue 19, item 9: SAC and DDPG runs had no checkpoints, so a killed run started
+/// over. Run in sittings of one segment each, with the newest checkpoint torn once (as
+/// a kill during its write would leave it), each resumes to the uninterrupted run: the
+/// same metrics rows (timing aside) and the same actor, bit for bit.
+#[test]
+fn sac_and_ddpg_runs_stopped_and_torn_resume_to_the_uninterrupted_run() {
+    // Four segments of 1 500 agent steps; SAC moves from 1a to 1b on the way.
+    let (total, every, batch, starts) = (6_000u64, 1_500u64, 64usize, 500u64);
+    let sac = SacConfig {
+        total_steps: total,
+        checkpoint_every: every,
+        stages: vec!["1a".into(), "1b".into()],
+        advance_window: 1,
+        advance_success: 0.0,
+        n_envs: 4,
+        buffer_size: 4_000,
+        batch_size: batch,
+        learning_starts: starts,
+        hidden: vec![16, 16],
+        log_every: 1_000,
+        ..SacConfig::default()
+    };
+    let ddpg = DdpgConfig {
+        total_steps: total,
+        checkpoint_every: every,
+        stages: vec!["1a".into()],
+        n_envs: 4,
+        buffer_size: 2_000,
+        batch_size: batch,
+        learning_starts: starts,
+        hidden: vec![16, 16],
+        noise: Noise::OrnsteinUhlenbeck {
+            theta: 0.15,
+            sigma: 0.2,
+        },
+        log_every: 1_000,
+        ..DdpgConfig::default()
+    };
+    for (name, cfg) in [
+        ("sac", BaselineConfig::Sac(sac)),
+        ("ddpg", BaselineConfig::Ddpg(ddpg)),
+    ] {
+        let straight = out_dir(&format!("{name}-straight"));
+        let a = runner::train_to_dir(&cfg, &straight, "test", &mut |_| {}).unwrap();
+        let killed = out_dir(&format!("{name}-sittings"));
+        let mut sittings = 0;
+        let b = loop {
+            sittings += 1;
+            assert!(sittings < 20, "{name}: no end");
+            let r = runner::train_to_dir_with(
+                &cfg,
+                &killed,
+                "test",
+                sittings > 1,
+                Some(1),
+                &mut |_| {},
+            )
+            .unwrap();
+            if let Some(o) = r {
+                break o;
+            }
+            if sittings == 2 {
+                let ck = killed.join(runner::CHECKPOINT_DIR);
+                let newest = portpilot_trainer::baselines::resume::list(&ck)[0].clone();
+                let bytes = std::fs::read(&newest).unwrap();
+                std::fs::write(&newest, &bytes[..bytes.len() / 2]).unwrap();
+            }
+        };
+        assert!(sittings >= 4, "{name}: {sittings} sittings");
+        if name == "sac" {
+            assert_eq!(
+                a.rows.last().map(|r| r.stage),
+                Some(1),
+                "resumed into stage 1b"
+            );
+        }
+        let strip = |rows: &[portpilot_trainer::baselines::MetricsRow]| -> Vec<_> {
+            rows.iter().map(|r| r.without_timing()).collect()
+        };
+        assert_eq!(strip(&a.rows), strip(&b.rows), "{name}: metrics rows");
+        let (pa, pb) = (a.actor.net().params(), b.actor.net().params());
+        assert!(
+            pa.iter()
+                .map(|x| x.to_bits())
+                .eq(pb.iter().map(|x| x.to_bits())),
+            "{name}: resumed actor differs from the uninterrupted run"
+        );
+        let _ = std::fs::remove_dir_all(&straight);
+        let _ = std::fs::remove_dir_all(&killed);
     }
 }

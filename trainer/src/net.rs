@@ -41,7 +41,7 @@
 //! forward/backward (including its own recurrence) on its slots with its own [`Cache`]
 //! and gradient arena, and the gradients are summed. Splitting inside a product
 //! (`faer`'s `Par::rayon`, not enabled) could not parallelise the sequential
-//! `[B, H] x [H, G]` steps, which are too small to split profitably (DESIGN §4).
+//! `[B, H] x [H, G]` steps, which are too small to split profitably.
 //! Measured (`tests/bench.rs`, B = 64, T = 16, E = H = F1 = F2 = 128, 1.06 GFLOP of
 //! products per forward+backward; x86-64 baseline build, as the workspace compiles):
 //!

@@ -6,6 +6,11 @@
 //! `portpilot/<vessel>/cmd` into `$--HTC` + `$PPPLC` sentences written back to the TCP
 //! source (or to standard output for a device or file input).
 //!
+//! The bridge is the vessel's mission authority: at start it puts the mission to the
+//! configured goal ([`NmeaBridge::mission`]) on `portpilot/<vessel>/mission`, before the
+//! first frame, and answers queries on that key with it, so an autopilot started after
+//! the bridge asks for its orders.
+//!
 //! A serial device must be configured before it is opened here (e.g.
 //! `stty -F /dev/ttyUSB0 38400 raw`): the bridge reads bytes and nothing else.
 
@@ -20,7 +25,7 @@ use anyhow::Context;
 use portpilot_onboard::node::NetConfig;
 use portpilot_protocol::geo::GeoOrigin;
 use portpilot_protocol::keys::{self, Topic};
-use portpilot_protocol::{Command, SensorFrame, WireMessage};
+use portpilot_protocol::{Command, Mission, SensorFrame, WireMessage};
 use zenoh::Wait;
 
 use crate::nmea::{AutopilotConfig, NmeaBridge, NmeaConfig, encode_command};
@@ -53,6 +58,8 @@ pub struct NmeaNodeReport {
     pub sentences_ok: u64,
     /// Sentences dropped (every rejection cause).
     pub sentences_dropped: u64,
+    /// Missions put (one at start) and query answers given.
+    pub missions_sent: u64,
     /// Frames published.
     pub frames_published: u64,
     /// Ticks without a complete own state (no frame published).
@@ -114,6 +121,31 @@ pub fn run(
         .set_goal(cfg.goal.0, cfg.goal.1);
     let out = Arc::new(Mutex::new((writer, 0u64)));
     let t0 = Instant::now();
+    // The orders: put once, and the answer to every query on the mission key.
+    let mission_key = keys::key(cfg.vessel, Topic::Mission);
+    let mut mission = vec![0u8; Mission::WIRE_LEN];
+    bridge
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .mission(0)
+        .encode(&mut mission)
+        .context("the configured goal is not a valid mission")?;
+    let answers = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let (m2, k2, a2) = (mission.clone(), mission_key.clone(), Arc::clone(&answers));
+    let queryable = session
+        .declare_queryable(&mission_key)
+        .callback(move |query| {
+            if query.reply(k2.as_str(), m2.clone()).wait().is_ok() {
+                a2.fetch_add(1, Ordering::Relaxed);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("declaring the mission queryable: {e}"))?;
+    session
+        .put(&mission_key, mission)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow::anyhow!("publishing the mission: {e}"))?;
     let (b2, o2) = (Arc::clone(&bridge), Arc::clone(&out));
     let sub = session
         .declare_subscriber(keys::key(cfg.vessel, Topic::Cmd))
@@ -189,6 +221,8 @@ pub fn run(
     report.sentences_ok = c.sentences_ok;
     report.sentences_dropped = c.malformed();
     report.commands_out = out.lock().unwrap_or_else(PoisonError::into_inner).1;
+    report.missions_sent = 1 + answers.load(Ordering::Relaxed);
+    drop(queryable);
     drop(sub);
     session
         .close()

@@ -3,7 +3,8 @@
 //! A recording holds two kinds of channels:
 //!
 //! * **Raw protocol channels**, one per vessel and topic, named by the protocol's key
-//!   expressions (`portpilot/<vessel>/sensors`, `.../cmd`, `.../status`): every message
+//!   expressions (`portpilot/<vessel>/sensors`, `.../cmd`, `.../status`,
+//!   `.../mission`): every message
 //!   is the exact wire bytes that went over zenoh, `message_encoding = "portpilot-wire"`.
 //!   Each has a schema named `portpilot.<Type>` (encoding `"portpilot-wire-layout"`)
 //!   whose data is a plain-text statement of the layout: wire version, kind byte, schema
@@ -325,6 +326,7 @@ struct UsvChannels {
     sensors: usize,
     cmd: usize,
     status: usize,
+    mission: usize,
     radar: usize,
     fix: usize,
     /// Mode and reasons of the latest decoded command, for transition logging.
@@ -443,8 +445,8 @@ type WireBody = (Topic, &'static str, wire::Kind, u32, usize, Vec<BodyField>);
 /// The body layouts as field groups, in wire order. A unit test holds their sizes equal
 /// to the protocol's body lengths, so a change of the wire format cannot leave the
 /// recorded layout statement stale unnoticed.
-fn wire_bodies() -> [WireBody; 3] {
-    use portpilot_protocol::{BOUNDARY_DIRS, MAX_AIS_REPORTS, MAX_PLOTS};
+fn wire_bodies() -> [WireBody; 4] {
+    use portpilot_protocol::{BOUNDARY_DIRS, MAX_AIS_REPORTS, MAX_PLOTS, MAX_WAYPOINTS, Mission};
     let f = |d: &str, n: usize| (d.to_string(), n);
     [
         (
@@ -455,7 +457,7 @@ fn wire_bodies() -> [WireBody; 3] {
             SensorFrame::BODY_LEN,
             vec![
                 f(
-                    "mission: u32 (voyage number; a change restarts the policy memory)",
+                    "mission: u32 (voyage number; frames of another than the active mission are dropped)",
                     4,
                 ),
                 f(
@@ -523,8 +525,29 @@ fn wire_bodies() -> [WireBody; 3] {
                     "ticks overruns frames_ok frames_crc frames_malformed frames_invalid \
                      frames_out_of_order frames_missed stale_events stuck_events \
                      policy_non_finite shield_overrides failsafe_ticks contacts_rejected \
-                     tracker_overflow: u64",
-                    120,
+                     tracker_overflow missions_accepted missions_refused \
+                     frames_foreign_mission: u64",
+                    144,
+                ),
+            ],
+        ),
+        (
+            Topic::Mission,
+            "portpilot.Mission",
+            Mission::KIND,
+            Mission::SCHEMA_HASH,
+            Mission::BODY_LEN,
+            vec![
+                f(
+                    "mission: u32 (voyage number), route_len: u32 (waypoints in use); the header's seq is the issue number",
+                    8,
+                ),
+                f("goal_x goal_y: f32 (m)", 8),
+                (
+                    format!(
+                        "route[{MAX_WAYPOINTS}]: x y: f32 (m; waypoints before the goal, unused slots zero)"
+                    ),
+                    8 * MAX_WAYPOINTS,
                 ),
             ],
         ),
@@ -565,7 +588,7 @@ fn wire_schema_text(
     )
 }
 
-/// The three raw schemas: (topic, schema name, layout text, schema hash).
+/// The four raw schemas: (topic, schema name, layout text, schema hash).
 fn wire_schemas() -> Vec<(Topic, &'static str, String, u32)> {
     wire_bodies()
         .into_iter()
@@ -836,7 +859,7 @@ impl<W: Write> Recorder<W> {
 
         let mut usvs = Vec::with_capacity(info.vessels.len());
         for &v in info.vessels {
-            let mut slot = [0usize; 3];
+            let mut slot = [0usize; 4];
             for (k, &(topic, schema, hash)) in wire_ids.iter().enumerate() {
                 let mut m = BTreeMap::new();
                 m.insert("vessel".to_string(), v.to_string());
@@ -863,6 +886,7 @@ impl<W: Write> Recorder<W> {
                 sensors: slot[0],
                 cmd: slot[1],
                 status: slot[2],
+                mission: slot[3],
                 radar,
                 fix,
                 last: (Mode::Autonomous, Reasons::NONE),
@@ -1052,6 +1076,19 @@ impl<W: Write> Recorder<W> {
     ) -> Result<(), RecordError> {
         let k = self.usv(vessel)?;
         let ch = self.usvs[k].status;
+        let stamp = wire::peek_header(wire_bytes).map_or(t_ns, |h| h.stamp_ns);
+        self.put(ch, t_ns, stamp, wire_bytes)
+    }
+
+    /// Records the wire bytes of a mission sent to `vessel` by the mission authority.
+    pub fn record_mission(
+        &mut self,
+        vessel: u32,
+        t_ns: u64,
+        wire_bytes: &[u8],
+    ) -> Result<(), RecordError> {
+        let k = self.usv(vessel)?;
+        let ch = self.usvs[k].mission;
         let stamp = wire::peek_header(wire_bytes).map_or(t_ns, |h| h.stamp_ns);
         self.put(ch, t_ns, stamp, wire_bytes)
     }

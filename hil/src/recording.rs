@@ -1,5 +1,6 @@
 //! The SIL recorder: the simulator node's [`Observer`] that writes a run to MCAP through
-//! [`Recorder`] — every delivered frame, every received command and status (raw), the
+//! [`Recorder`] — every mission sent, every delivered frame, every received command and
+//! status (raw), the
 //! world's vessels after every tick (Foxglove scene, transforms, fixes), and a log line
 //! at every episode start.
 
@@ -69,6 +70,11 @@ impl SilRecorder {
 impl Observer for SilRecorder {
     fn sensor(&mut self, vessel: u32, t_ns: u64, bytes: &[u8]) {
         let r = self.rec.record_sensor(vessel, t_ns, bytes);
+        self.keep(r);
+    }
+
+    fn mission(&mut self, vessel: u32, t_ns: u64, bytes: &[u8]) {
+        let r = self.rec.record_mission(vessel, t_ns, bytes);
         self.keep(r);
     }
 

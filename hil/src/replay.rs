@@ -1,10 +1,12 @@
 //! Replay: the determinism contract `record(A) == replay(A)`.
 //!
-//! A recording holds, per vessel, the sensor frames exactly as delivered to its
-//! autopilot (after fault injection) and the commands it answered with, in order. Replay
-//! builds a fresh in-process [`Autopilot`] per vessel, feeds it the frames in recorded
-//! order through [`Autopilot::tick_on_arrival`] (the frame schedule the SIL autopilots
-//! run), encodes each command and compares it byte for byte with the recorded one.
+//! A recording holds, per vessel, the missions sent to its autopilot and the sensor
+//! frames exactly as delivered to it (after fault injection), in the order they were
+//! sent, and the commands it answered with, in order. Replay builds a fresh in-process
+//! [`Autopilot`] per vessel and feeds it the missions ([`Autopilot::mission_bytes`]) and
+//! the frames ([`Autopilot::tick_on_arrival`], the frame schedule the SIL autopilots
+//! run) in recorded order, encodes each command and compares it byte for byte with the
+//! recorded one.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -21,6 +23,8 @@ use crate::record::read::read_recording;
 pub struct ReplayReport {
     /// Vessels replayed.
     pub vessels: usize,
+    /// Missions fed.
+    pub missions: u64,
     /// Sensor frames fed.
     pub frames: u64,
     /// Commands compared.
@@ -39,22 +43,25 @@ pub fn replay(recording: &Path, policy: &Path, shield: bool) -> anyhow::Result<R
         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", recording.display()))?;
     let bytes = std::fs::read(policy)
         .with_context(|| format!("cannot read policy {}", policy.display()))?;
-    let mut frames: BTreeMap<u32, Vec<&[u8]>> = BTreeMap::new();
+    // Per vessel, the inputs in recorded order: `(is a mission, bytes)`.
+    let mut inputs: BTreeMap<u32, Vec<(bool, &[u8])>> = BTreeMap::new();
     let mut commands: BTreeMap<u32, Vec<&[u8]>> = BTreeMap::new();
     for (topic, _, data) in rec.wire_messages() {
         match keys::parse(topic) {
-            Some((v, Topic::Sensors)) => frames.entry(v).or_default().push(data),
+            Some((v, Topic::Sensors)) => inputs.entry(v).or_default().push((false, data)),
+            Some((v, Topic::Mission)) => inputs.entry(v).or_default().push((true, data)),
             Some((v, Topic::Cmd)) => commands.entry(v).or_default().push(data),
             _ => {}
         }
     }
+    inputs.retain(|_, i| i.iter().any(|&(mission, _)| !mission));
     let mut report = ReplayReport {
-        vessels: frames.len(),
+        vessels: inputs.len(),
         complete: rec.is_complete(),
         ..ReplayReport::default()
     };
     let mut buf = vec![0u8; Command::WIRE_LEN];
-    for (&v, fs) in &frames {
+    for (&v, ins) in &inputs {
         let cfg = AutopilotConfig {
             vessel_id: v,
             shield_enabled: shield,
@@ -63,14 +70,24 @@ pub fn replay(recording: &Path, policy: &Path, shield: bool) -> anyhow::Result<R
         let mut ap = Autopilot::new(&bytes, cfg)
             .map_err(|e| anyhow::anyhow!("policy {} refused: {e}", policy.display()))?;
         let recorded = commands.get(&v).map_or(&[][..], Vec::as_slice);
+        let frames = ins.iter().filter(|&&(mission, _)| !mission).count();
         // A truncated file may have lost the last commands; compare what both have.
         let n = if report.complete {
-            fs.len().max(recorded.len())
+            frames.max(recorded.len())
         } else {
-            fs.len().min(recorded.len())
+            frames.min(recorded.len())
         };
-        for (i, f) in fs.iter().enumerate().take(n) {
-            let cmd = ap.tick_on_arrival(f);
+        let mut i = 0usize;
+        for &(mission, bytes) in ins {
+            if mission {
+                ap.mission_bytes(bytes);
+                report.missions += 1;
+                continue;
+            }
+            if i >= n {
+                break;
+            }
+            let cmd = ap.tick_on_arrival(bytes);
             let len = cmd.encode(&mut buf)?;
             report.frames += 1;
             report.commands += 1;
@@ -78,10 +95,11 @@ pub fn replay(recording: &Path, policy: &Path, shield: bool) -> anyhow::Result<R
                 report.mismatches += 1;
                 report.first_mismatch.get_or_insert((v, i as u64));
             }
+            i += 1;
         }
-        if report.complete && recorded.len() > fs.len() {
-            report.mismatches += (recorded.len() - fs.len()) as u64;
-            report.first_mismatch.get_or_insert((v, fs.len() as u64));
+        if report.complete && recorded.len() > frames {
+            report.mismatches += (recorded.len() - frames) as u64;
+            report.first_mismatch.get_or_insert((v, frames as u64));
         }
     }
     Ok(report)

@@ -13,17 +13,30 @@
 //! | flow at the simulator | message | key |
 //! |---|---|---|
 //! | ingress | put | `portpilot/<i>/cmd`, `portpilot/<i>/status` |
-//! | ingress | declare subscriber | `portpilot/<i>/sensors` |
+//! | ingress | declare subscriber | `portpilot/<i>/sensors`, `portpilot/<i>/mission` |
+//! | ingress | query | `portpilot/<i>/mission` |
 //! | ingress | liveliness token | `portpilot/<i>/alive` |
-//! | egress | put | `portpilot/<i>/sensors` |
+//! | egress | put | `portpilot/<i>/sensors`, `portpilot/<i>/mission` |
+//! | egress | reply | `portpilot/<i>/mission` |
 //! | egress | declare subscriber | `portpilot/*/cmd`, `portpilot/*/status` |
+//! | egress | declare queryable | `portpilot/*/mission` |
 //! | egress | declare liveliness subscriber, liveliness query | `portpilot/*/alive` |
 //! | egress | liveliness token | `portpilot/sim/alive` |
 //!
 //! So only vessel i's autopilot can command vessel i, only the simulator publishes
-//! sensor frames, and no vessel sees another's frames. Anything else, including a
-//! correctly authenticated vessel publishing another vessel's command, is dropped by
-//! zenoh before it reaches the node's callbacks.
+//! sensor frames, only the simulator (the SIL's mission authority) gives missions, and
+//! no vessel sees another's frames or missions. Anything else, including a correctly
+//! authenticated vessel publishing another vessel's command or any mission, is dropped
+//! by zenoh before it reaches the node's callbacks or another autopilot.
+//!
+//! | threat | what stops it |
+//! |---|---|
+//! | a peer without credentials joins | user/password at the simulator: no session |
+//! | vessel j commands vessel i | the access list: vessel j's link may put only `portpilot/j/cmd` |
+//! | a vessel or its compromised process changes a mission (its own or another's) | the access list: no link but the simulator's own may put on a mission key; the autopilot changes its mission only on a `Mission` message on its mission key |
+//! | a replayed or forged sensor frame of another voyage | the autopilot drops frames tagged with another mission than its active one and counts them (`frames_foreign_mission`); they cannot restart its freshness checks or its policy |
+//! | a delayed or replayed older mission | the autopilot refuses a mission with an older issue than its active one (`missions_refused`) |
+//! | vessel j reads vessel i's frames or missions | the access list: vessel j may subscribe to its own keys only |
 //!
 //! The autopilots listen nowhere and run with gossip scouting off, so the only link an
 //! autopilot has is the one it opened to the configured endpoint: no other peer can
@@ -72,6 +85,13 @@ pub fn simulator_acl(vessels: u32) -> Value {
         "key_exprs": [keys::key_all(Topic::Alive)],
     }));
     rules.push(json!({
+        "id": "simulator_missions",
+        "flows": ["egress"],
+        "messages": ["declare_queryable"],
+        "permission": "allow",
+        "key_exprs": [keys::key_all(Topic::Mission)],
+    }));
+    rules.push(json!({
         "id": "simulator_token",
         "flows": ["egress"],
         "messages": ["liveliness_token"],
@@ -94,7 +114,14 @@ pub fn simulator_acl(vessels: u32) -> Value {
             "flows": ["ingress"],
             "messages": ["declare_subscriber"],
             "permission": "allow",
-            "key_exprs": [keys::key(v, Topic::Sensors)],
+            "key_exprs": [keys::key(v, Topic::Sensors), keys::key(v, Topic::Mission)],
+        }));
+        rules.push(json!({
+            "id": id("asks"),
+            "flows": ["ingress"],
+            "messages": ["query"],
+            "permission": "allow",
+            "key_exprs": [keys::key(v, Topic::Mission)],
         }));
         rules.push(json!({
             "id": id("alive"),
@@ -110,6 +137,13 @@ pub fn simulator_acl(vessels: u32) -> Value {
             "permission": "allow",
             "key_exprs": [keys::key(v, Topic::Sensors)],
         }));
+        rules.push(json!({
+            "id": id("mission"),
+            "flows": ["egress"],
+            "messages": ["put", "reply"],
+            "permission": "allow",
+            "key_exprs": [keys::key(v, Topic::Mission)],
+        }));
         subjects.push(json!({ "id": id("link"), "usernames": [vessel_user(v)] }));
         policies.push(json!({
             "id": id("policy"),
@@ -117,11 +151,14 @@ pub fn simulator_acl(vessels: u32) -> Value {
             "rules": [
                 "simulator_declarations",
                 "simulator_liveliness",
+                "simulator_missions",
                 "simulator_token",
                 id("publishes"),
                 id("subscribes"),
+                id("asks"),
                 id("alive"),
                 id("sensors"),
+                id("mission"),
             ],
         }));
     }

@@ -2,6 +2,16 @@
 //! `SensorFrame` on `portpilot/<vessel>/sensors` and applies the latest `Command`
 //! received on `portpilot/<vessel>/cmd`.
 //!
+//! # Missions
+//!
+//! The node is the SIL's mission authority. At the start of every episode it puts each
+//! vessel's [`Mission`] (a number unique in the run, the next issue of that vessel, the
+//! USV's goal, no waypoints) on `portpilot/<vessel>/mission`, before the episode's first
+//! frame and through the same session, link and priority as the frames, so an autopilot
+//! judges the mission before the frames of its voyage. A queryable on
+//! `portpilot/*/mission` answers with each vessel's active mission, so an autopilot that
+//! joins late asks for its orders rather than dropping frames until the next episode.
+//!
 //! # Clocks
 //!
 //! * **Lockstep**: each tick waits until every live vessel has answered each frame
@@ -31,7 +41,7 @@ use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use portpilot_protocol::keys::{self, Topic};
-use portpilot_protocol::{Command, SensorFrame, Status, WireMessage};
+use portpilot_protocol::{Command, Mission, SensorFrame, Status, WireMessage};
 use portpilot_sim::map::Map;
 use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
 use portpilot_sim::plan::EvalPlan;
@@ -142,6 +152,8 @@ struct Inbound {
     /// Round trips: (vessel, frame seq) -> publication instant, and the samples.
     sent: BTreeMap<u32, (u64, Instant)>,
     latencies_ns: Vec<u64>,
+    /// The active mission of each vessel, as sent (the queryable's answers).
+    missions: BTreeMap<u32, Vec<u8>>,
 }
 
 struct Shared {
@@ -163,6 +175,8 @@ pub trait Observer {
     fn command(&mut self, vessel: u32, t_ns: u64, bytes: &[u8]);
     /// A status received from `vessel`.
     fn status(&mut self, vessel: u32, t_ns: u64, bytes: &[u8]);
+    /// A mission sent to `vessel` at sim time `t_ns` (before that tick's frames).
+    fn mission(&mut self, vessel: u32, t_ns: u64, bytes: &[u8]);
     /// The world after a tick.
     fn world(&mut self, t_ns: u64, world: &World);
 }
@@ -192,6 +206,8 @@ pub struct RunReport {
     pub statuses: BTreeMap<u32, Status>,
     /// Commands whose values were not finite (never applied).
     pub non_finite_commands: u64,
+    /// Missions sent (one per vessel per episode).
+    pub missions_sent: u64,
 }
 
 /// The simulator node on an open zenoh session.
@@ -199,8 +215,10 @@ pub struct SimNode {
     session: zenoh::Session,
     shared: Arc<Shared>,
     publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+    mission_publishers: Vec<zenoh::pubsub::Publisher<'static>>,
     token: zenoh::liveliness::LivelinessToken,
     subs: Vec<zenoh::pubsub::Subscriber<()>>,
+    queryable: zenoh::query::Queryable<()>,
 }
 
 fn zerr(what: &str) -> impl FnOnce(zenoh::Error) -> anyhow::Error + '_ {
@@ -216,6 +234,7 @@ impl SimNode {
             changed: Condvar::new(),
         });
         let mut publishers = Vec::with_capacity(vessels);
+        let mut mission_publishers = Vec::with_capacity(vessels);
         for v in 0..vessels as u32 {
             publishers.push(
                 session
@@ -225,7 +244,37 @@ impl SimNode {
                     .wait()
                     .map_err(zerr("declaring a sensor publisher"))?,
             );
+            // As the frames': a mission is never dropped, nor overtaken by a frame.
+            mission_publishers.push(
+                session
+                    .declare_publisher(keys::key(v, Topic::Mission))
+                    .congestion_control(CongestionControl::Block)
+                    .express(true)
+                    .wait()
+                    .map_err(zerr("declaring a mission publisher"))?,
+            );
         }
+        let sh = Arc::clone(&shared);
+        let queryable = session
+            .declare_queryable(keys::key_all(Topic::Mission))
+            .callback(move |query| {
+                let answers: Vec<(String, Vec<u8>)> = {
+                    let g = sh.lock();
+                    g.missions
+                        .iter()
+                        .map(|(&v, b)| (keys::key(v, Topic::Mission), b.clone()))
+                        .collect()
+                };
+                for (key, bytes) in answers {
+                    let asked = zenoh::key_expr::KeyExpr::try_from(key.as_str())
+                        .is_ok_and(|k| query.key_expr().intersects(&k));
+                    if asked && let Err(e) = query.reply(key.as_str(), bytes).wait() {
+                        eprintln!("portpilot-hil: cannot answer a mission query: {e}");
+                    }
+                }
+            })
+            .wait()
+            .map_err(zerr("declaring the mission queryable"))?;
         let sh = Arc::clone(&shared);
         let cmd_sub = session
             .declare_subscriber(keys::key_all(Topic::Cmd))
@@ -300,8 +349,10 @@ impl SimNode {
             session,
             shared,
             publishers,
+            mission_publishers,
             token,
             subs: vec![cmd_sub, status_sub, alive_sub],
+            queryable,
         })
     }
 
@@ -342,6 +393,23 @@ impl SimNode {
             .map_err(zerr("publishing a sensor frame"))
     }
 
+    /// Puts `mission` on its vessel's mission key and makes it the vessel's answer to
+    /// mission queries.
+    fn send_mission(&self, mission: &Mission) -> anyhow::Result<Vec<u8>> {
+        let v = mission.vessel_id;
+        let mut bytes = vec![0u8; Mission::WIRE_LEN];
+        mission.encode(&mut bytes)?;
+        self.shared.lock().missions.insert(v, bytes.clone());
+        let p = self
+            .mission_publishers
+            .get(v as usize)
+            .ok_or_else(|| anyhow::anyhow!("no mission publisher for vessel {v}"))?;
+        p.put(bytes.clone())
+            .wait()
+            .map_err(zerr("publishing a mission"))?;
+        Ok(bytes)
+    }
+
     /// Runs the configured episodes and reports.
     pub fn run(
         &self,
@@ -372,6 +440,9 @@ impl SimNode {
         let mut t_ns: u64 = 0;
         let (mut timeouts, mut missed, mut non_finite) = (0u64, 0u64, 0u64);
         let mut published = 0u64;
+        // Issue numbers per vessel: one more for every mission sent.
+        let mut issues = vec![0u64; usvs];
+        let mut missions_sent = 0u64;
         let tick_ns = (portpilot_protocol::TICK_PERIOD_S as f64 * 1e9) as u64;
         let t0 = Instant::now();
         'worlds: for env in 0..plan.n_envs {
@@ -386,6 +457,30 @@ impl SimNode {
                     yaw_rate: 0.0,
                     surge: 0.0,
                 });
+                if cfg.max_ticks.is_some_and(|m| tick >= m) {
+                    break 'worlds;
+                }
+                // The episode's orders, before its first frame. One mission per world
+                // episode of the run: the vessel's autopilot outlives the worlds, so the
+                // number must not repeat.
+                let number = mission_number(env, plan.quota, k);
+                for (i, issue) in issues.iter_mut().enumerate() {
+                    let Some(u) = world.usvs.get(i) else {
+                        continue;
+                    };
+                    *issue += 1;
+                    let m =
+                        Mission::direct(i as u32, *issue, number, u.goal.0 as f32, u.goal.1 as f32);
+                    let m = Mission {
+                        stamp_ns: t_ns,
+                        ..m
+                    };
+                    let bytes = self.send_mission(&m)?;
+                    missions_sent += 1;
+                    if let Some(o) = observer.as_deref_mut() {
+                        o.mission(i as u32, t_ns, &bytes);
+                    }
+                }
                 while !world.episode_over() {
                     if cfg.max_ticks.is_some_and(|m| tick >= m) {
                         break 'worlds;
@@ -406,9 +501,7 @@ impl SimNode {
                             continue;
                         }
                         world.sense(i, &mut frame);
-                        // One mission per world episode of the run: the vessel's
-                        // autopilot outlives the worlds, so the number must not repeat.
-                        frame.mission = (env as u64 * plan.quota + k + 1) as u32;
+                        frame.mission = number;
                         frame.encode(&mut wire)?;
                         inj.deliver(i as u32, tick, &wire, out);
                     }
@@ -518,6 +611,7 @@ impl SimNode {
             frames_published: published,
             statuses: g.status.iter().map(|(&v, (s, _))| (v, *s)).collect(),
             non_finite_commands: non_finite,
+            missions_sent,
         })
     }
 
@@ -548,6 +642,8 @@ impl SimNode {
 
     /// Undeclares everything and closes the session.
     pub fn close(self) -> anyhow::Result<()> {
+        drop(self.queryable);
+        drop(self.mission_publishers);
         drop(self.subs);
         drop(self.token);
         drop(self.publishers);
@@ -556,4 +652,10 @@ impl SimNode {
             .wait()
             .map_err(zerr("closing the simulator's session"))
     }
+}
+
+/// The mission number of world `env`'s episode `k` in a run of `quota` episodes per
+/// world: unique in the run, from 1.
+fn mission_number(env: usize, quota: u64, k: u64) -> u32 {
+    (env as u64 * quota + k + 1) as u32
 }

@@ -445,6 +445,16 @@ fn recorded_stream_fills_the_frame() {
     assert!(st.own_complete() && st.heading_fresh && st.yaw_rate_fresh && !st.position_from_vdo);
     assert_eq!((f.vessel_id, f.seq, f.stamp_ns), (7, 1, T0));
     assert_eq!((f.goal_x, f.goal_y), (120.0, -40.0));
+    // The bridge's orders are its goal: the frames carry that mission's number, and a
+    // new goal is a new mission under a later issue.
+    let m = b.mission(T0);
+    assert_eq!((m.vessel_id, m.issue, m.mission), (7, 1, f.mission));
+    assert_eq!((m.goal_x, m.goal_y, m.route_len), (120.0, -40.0, 0));
+    assert!(m.validate().is_ok());
+    let mut again = b.clone();
+    again.set_goal(0.0, 10.0);
+    let m2 = again.mission(T0);
+    assert_eq!((m2.issue, m2.mission), (2, m.mission + 1));
     // Own ship: 37 48.3 N, 122 22.8 W = the origin; HDT 090 = east = psi 0; 5 kn east.
     assert!(f.own.x.abs() < 1e-3 && f.own.y.abs() < 1e-3, "{:?}", f.own);
     assert!(f.own.psi.abs() < 1e-6);

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use portpilot_onboard::node::NetConfig;
 use portpilot_protocol::keys::{self, Topic};
-use portpilot_protocol::{Command, Mode, SensorFrame, WireMessage};
+use portpilot_protocol::{Command, Mission, Mode, SensorFrame, WireMessage};
 use zenoh::Wait;
 
 const BIN: &str = env!("CARGO_BIN_EXE_portpilot-hil");
@@ -98,6 +98,20 @@ fn a_recorded_stream_becomes_frames_and_commands_become_htc_sentences() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    // A late autopilot asks the bridge for its mission: the orders of the frames.
+    let replies = session
+        .get(keys::key(0, Topic::Mission))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    let reply = replies
+        .recv()
+        .expect("the bridge answers the mission query");
+    let sample = reply.result().expect("a mission, not an error");
+    let mission = Mission::decode(&sample.payload().to_bytes()).unwrap();
+    let tagged = frames.lock().unwrap()[0].mission;
+    assert_eq!((mission.vessel_id, mission.mission), (0, tagged));
+    assert_eq!(mission.route_len, 0);
     let cmd = Command {
         vessel_id: 0,
         seq: 1,
@@ -164,4 +178,8 @@ fn a_recorded_stream_becomes_frames_and_commands_become_htc_sentences() {
         "{report}"
     );
     assert!(report["commands_out"].as_u64().unwrap() >= 1, "{report}");
+    assert!(
+        report["missions_sent"].as_u64().unwrap() >= 2,
+        "put and answered: {report}"
+    );
 }

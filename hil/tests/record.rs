@@ -8,7 +8,7 @@ use portpilot_hil::record::{
     WIRE_SCHEMA_ENCODING, read_recording, read_recording_all, read_recording_from, world_snapshots,
 };
 use portpilot_protocol::keys::{self, Topic};
-use portpilot_protocol::{Command, Mode, Reasons, SensorFrame, Status, WireMessage};
+use portpilot_protocol::{Command, Mission, Mode, Reasons, SensorFrame, Status, WireMessage};
 use portpilot_sim::map::{self, Circle};
 use portpilot_sim::render::goal_seeking;
 use portpilot_sim::stage;
@@ -101,6 +101,15 @@ fn record_run(
         w.usvs.len()
     ];
     let mut t = 0;
+    // Each vessel's orders before its first frame, as the simulator node gives them.
+    for (i, u) in w.usvs.iter().enumerate() {
+        let v = i as u32;
+        let m = Mission::direct(v, 1, 1, u.goal.0 as f32, u.goal.1 as f32);
+        let n = m.encode(&mut buf).expect("encode mission");
+        rec.record_mission(v, 0, &buf[..n]).expect("record mission");
+        run.sent
+            .push((keys::key(v, Topic::Mission), 0, buf[..n].to_vec()));
+    }
     for tick in 0..ticks {
         t = u64::from(tick) * 500_000_000;
         for (i, demand) in demands.iter_mut().enumerate() {
@@ -201,6 +210,8 @@ fn expected_schema(topic: &str) -> (&'static str, &'static str, &'static str) {
         ("portpilot.Command", WIRE_SCHEMA_ENCODING, WIRE_ENCODING)
     } else if topic.ends_with("/status") {
         ("portpilot.Status", WIRE_SCHEMA_ENCODING, WIRE_ENCODING)
+    } else if topic.ends_with("/mission") {
+        ("portpilot.Mission", WIRE_SCHEMA_ENCODING, WIRE_ENCODING)
     } else if topic.starts_with("/scene/") {
         ("foxglove.SceneUpdate", "jsonschema", "json")
     } else if topic == "/tf" {
@@ -227,11 +238,11 @@ fn a_sim_run_round_trips_channels_schemas_counts_and_bytes() {
     assert!(summary.chunks > 3, "several chunks: {}", summary.chunks);
     assert_eq!(summary.bytes, std::fs::metadata(&path).expect("stat").len());
 
-    // Channel list: 5 per USV, 1 per target, 5 shared; every one with its schema.
+    // Channel list: 6 per USV, 1 per target, 5 shared; every one with its schema.
     let (usvs, targets) = (2u32, 4u32);
     let mut want: Vec<String> = Vec::new();
     for v in 0..usvs {
-        for t in [Topic::Sensors, Topic::Cmd, Topic::Status] {
+        for t in [Topic::Sensors, Topic::Cmd, Topic::Status, Topic::Mission] {
             want.push(keys::key(v, t));
         }
         want.push(format!("/vessel_{v}/radar"));
@@ -263,6 +274,7 @@ fn a_sim_run_round_trips_channels_schemas_counts_and_bytes() {
             let hash = match name {
                 "portpilot.SensorFrame" => SensorFrame::SCHEMA_HASH,
                 "portpilot.Command" => Command::SCHEMA_HASH,
+                "portpilot.Mission" => Mission::SCHEMA_HASH,
                 _ => Status::SCHEMA_HASH,
             };
             assert!(
@@ -296,6 +308,11 @@ fn a_sim_run_round_trips_channels_schemas_counts_and_bytes() {
         );
         assert_eq!(rec.count(&keys::key(v, Topic::Cmd)), sent(Topic::Cmd));
         assert_eq!(rec.count(&keys::key(v, Topic::Status)), sent(Topic::Status));
+        assert_eq!(
+            rec.count(&keys::key(v, Topic::Mission)),
+            sent(Topic::Mission)
+        );
+        assert_eq!(sent(Topic::Mission), 1);
         let bad = run.corrupted.get(&v).copied().unwrap_or(0);
         assert_eq!(
             rec.count(&format!("/vessel_{v}/radar")),

@@ -1,8 +1,37 @@
 //! The autopilot tick: latest sensor bytes -> decode -> failsafe judgement -> observe ->
 //! LSTM step -> action scaling -> shield -> command. Invariant: [`Autopilot::new`]
-//! allocates everything; [`Autopilot::tick`] and [`Autopilot::tick_frame`] never
-//! allocate, block, panic or do I/O, and take the time as an argument (an injected
-//! clock), so a recorded input sequence replays to the same commands.
+//! allocates everything; [`Autopilot::tick`], [`Autopilot::tick_frame`] and the mission
+//! handlers ([`Autopilot::mission_bytes`], [`Autopilot::set_mission`]) never allocate,
+//! block, panic or do I/O, and take the time as an argument (an injected clock), so a
+//! recorded input sequence replays to the same commands.
+//!
+//! # Missions
+//!
+//! The autopilot steers only on a mission it was given: the *active mission*, set by
+//! an accepted [`Mission`] message from the mission authority on the vessel's mission
+//! key ([`Autopilot::mission_bytes`]; [`Autopilot::set_mission`] in process), never by a
+//! sensor frame. A message is judged by its issue number against the active mission's:
+//!
+//! | message | outcome |
+//! |---|---|
+//! | another vessel's, or one that does not decode | refused (`missions_refused`) |
+//! | no mission active yet, or a higher issue with another number | [`MissionOutcome::Started`]: the new voyage |
+//! | a higher issue, the same number and other goal or route | [`MissionOutcome::Amended`]: the orders change, the voyage goes on |
+//! | the active issue with the same orders, or a higher issue with the same orders | [`MissionOutcome::Unchanged`] (a re-send is idempotent) |
+//! | a lower issue than the active one | refused: a delayed or replayed older order |
+//! | the active issue with other orders | refused: two different orders cannot share an issue |
+//!
+//! Starting a voyage resets the LSTM's state and empties the track table at once; the
+//! failsafe ([`crate::failsafe`], *Missions*) then takes the new mission's first frame
+//! as fresh whatever its sequence and stamp, re-bases the sequence (and, on the frame
+//! schedule, the clock) on it. Frames of any other mission number are dropped and
+//! counted (`frames_foreign_mission`) without touching anything else.
+//!
+//! Before the first mission the vessel holds its minimum-risk state (stop, reasons
+//! `NO_MISSION | STALE_SENSORS`) on every tick: an autopilot that has not been told
+//! where to go does not go anywhere, and says why. The goal and route of the active
+//! mission are held ([`Autopilot::mission`]); the policy still reads the goal in the
+//! frames, which every mission source fills with the mission's goal.
 //!
 //! # One tick
 //!
@@ -13,7 +42,7 @@
 //!    command the minimum-risk state.
 //! 3. **Tracker** ([`crate::tracker`]): every fresh frame's radar plots and AIS reports
 //!    update the tracks, whatever the failsafe decides (a latched vessel keeps tracking,
-//!    so it does not resume blind); a new mission starts an empty track table.
+//!    so it does not resume blind); a mission change empties the track table.
 //! 4. On a run: `portpilot_protocol::observe` (the frame and the tracks) ->
 //!    [`Network::step`] (after a reset when
 //!    the failsafe has just released: the policy restarts from a zero state, as at an
@@ -39,11 +68,12 @@ use crate::lstm::{Network, PackedMismatch, PackedWeights};
 use crate::policy::{GoldenReport, LoadError, from_policy, load_with_report};
 use crate::shield::{Shield, ShieldConfig, ShieldDecision};
 use crate::tracker::{Tracker, TrackerConfig};
+use portpilot_protocol::messages::FieldError;
 use portpilot_protocol::messages::{MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE};
 use portpilot_protocol::policy::{Policy, PolicyError};
 use portpilot_protocol::{
-    ActionSpec, Command, MAX_TRACKS, Mode, OBS_DIM, ObservationLayout, Reasons, SensorFrame,
-    Status, TICK_PERIOD_NS, Track, WireError, WireMessage, observe,
+    ActionSpec, Command, MAX_TRACKS, Mission, Mode, OBS_DIM, ObservationLayout, Reasons,
+    SensorFrame, Status, TICK_PERIOD_NS, Track, WireError, WireMessage, observe,
 };
 
 /// Everything the autopilot is configured with.
@@ -87,6 +117,45 @@ pub enum FrameInput<'a> {
     Bytes(&'a [u8]),
 }
 
+/// What the autopilot made of a mission message (see *Missions* in the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionOutcome {
+    /// A new voyage is the active mission: policy reset, tracks cleared, the sequence
+    /// (and the frame schedule's clock) restart with its first frame.
+    Started,
+    /// The active mission's goal or route changed under a higher issue; the voyage goes
+    /// on (no reset).
+    Amended,
+    /// The active mission again: nothing changes.
+    Unchanged,
+    /// Not accepted; the active mission stays.
+    Refused(MissionRefusal),
+}
+
+/// Why a mission message was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissionRefusal {
+    /// It did not decode, or a field is out of range.
+    Wire(WireError),
+    /// It orders another vessel.
+    OtherVessel {
+        /// The vessel it names.
+        vessel_id: u32,
+    },
+    /// Its issue is older than the active mission's: delayed or replayed.
+    OlderIssue {
+        /// The message's issue.
+        issue: u64,
+        /// The active mission's issue.
+        active: u64,
+    },
+    /// It has the active mission's issue but other orders.
+    ConflictingIssue {
+        /// The shared issue.
+        issue: u64,
+    },
+}
+
 /// The onboard autopilot (see the module docs).
 #[derive(Debug, Clone)]
 pub struct Autopilot {
@@ -103,6 +172,12 @@ pub struct Autopilot {
     rx: SensorFrame,
     /// The last fresh frame, the one the policy and shield last ran on.
     frame: SensorFrame,
+    /// The active mission (`None` before the first accepted one).
+    mission: Option<Mission>,
+    /// Decode target of incoming mission bytes (scratch).
+    mission_rx: Mission,
+    missions_accepted: u64,
+    missions_refused: u64,
     /// `[OBS_DIM]` policy input.
     obs: [f32; OBS_DIM],
     /// The last command issued.
@@ -175,11 +250,15 @@ impl Autopilot {
             tracks: [Track::default(); MAX_TRACKS],
             rx: SensorFrame::default(),
             frame: SensorFrame::default(),
+            mission: None,
+            mission_rx: Mission::default(),
+            missions_accepted: 0,
+            missions_refused: 0,
             obs: [0.0; OBS_DIM],
             last: Command {
                 vessel_id: config.vessel_id,
                 mode: Mode::Failsafe,
-                reasons: Reasons::STALE_SENSORS,
+                reasons: Reasons::STALE_SENSORS.with(Reasons::NO_MISSION),
                 ..Command::default()
             },
             last_shield: None,
@@ -190,6 +269,78 @@ impl Autopilot {
             max_tick_ns: 0,
             shield_overrides: 0,
         })
+    }
+
+    /// Judges a mission message's wire bytes from the vessel's mission key and, if
+    /// accepted, makes it the active mission (see *Missions*). Not a tick: no command.
+    pub fn mission_bytes(&mut self, bytes: &[u8]) -> MissionOutcome {
+        match self.mission_rx.decode_from(bytes) {
+            Ok(()) => {
+                let m = self.mission_rx;
+                self.offer_mission(&m)
+            }
+            Err(e) => self.refuse(MissionRefusal::Wire(e)),
+        }
+    }
+
+    /// As [`Autopilot::mission_bytes`], for a mission handed over in process
+    /// (simulator-driven runs); it is judged exactly like a decoded one.
+    pub fn set_mission(&mut self, mission: &Mission) -> MissionOutcome {
+        match mission.validate() {
+            Ok(()) => self.offer_mission(mission),
+            Err(FieldError::NonFinite(f)) => {
+                self.refuse(MissionRefusal::Wire(WireError::NonFinite(f)))
+            }
+            Err(FieldError::OutOfRange(f)) => {
+                self.refuse(MissionRefusal::Wire(WireError::OutOfRange(f)))
+            }
+        }
+    }
+
+    fn refuse(&mut self, why: MissionRefusal) -> MissionOutcome {
+        self.missions_refused = self.missions_refused.saturating_add(1);
+        MissionOutcome::Refused(why)
+    }
+
+    fn offer_mission(&mut self, m: &Mission) -> MissionOutcome {
+        if m.vessel_id != self.config.vessel_id {
+            return self.refuse(MissionRefusal::OtherVessel {
+                vessel_id: m.vessel_id,
+            });
+        }
+        let outcome = match &self.mission {
+            None => MissionOutcome::Started,
+            Some(a) if m.issue < a.issue => {
+                let active = a.issue;
+                return self.refuse(MissionRefusal::OlderIssue {
+                    issue: m.issue,
+                    active,
+                });
+            }
+            Some(a) if m.issue == a.issue => {
+                if !a.same_orders(m) {
+                    return self.refuse(MissionRefusal::ConflictingIssue { issue: m.issue });
+                }
+                MissionOutcome::Unchanged
+            }
+            Some(a) if m.mission != a.mission => MissionOutcome::Started,
+            Some(a) if a.same_orders(m) => MissionOutcome::Unchanged,
+            Some(_) => MissionOutcome::Amended,
+        };
+        self.missions_accepted = self.missions_accepted.saturating_add(1);
+        self.mission = Some(*m);
+        if outcome == MissionOutcome::Started {
+            self.failsafe.start_mission(m.mission);
+            self.net.reset();
+            self.tracker.reset();
+            self.tracks = [Track::default(); MAX_TRACKS];
+        }
+        outcome
+    }
+
+    /// The active mission (`None` before the first accepted one).
+    pub fn mission(&self) -> Option<&Mission> {
+        self.mission.as_ref()
     }
 
     /// One tick at `now_ns` (autopilot clock) with the latest input since the last tick.
@@ -205,16 +356,19 @@ impl Autopilot {
     /// sensor's clock is the autopilot's. A decodable frame's source stamp gives the
     /// tick's time, within the failsafe's plausibility limits
     /// ([`Failsafe::arrival_time`]); anything else is taken to have arrived one tick
-    /// period after the previous tick. A recorded sequence of arrivals therefore replays
-    /// to the same commands whatever the wall-clock timing of the run was.
+    /// period after the previous tick (a frame of another mission than the active one
+    /// included: it can neither move the clock nor stop it). A recorded sequence of
+    /// arrivals therefore replays to the same commands whatever the wall-clock timing
+    /// of the run was.
     pub fn tick_on_arrival(&mut self, bytes: &[u8]) -> Command {
         let event = self.decode_event(bytes);
         let now_ns = match event {
             FrameEvent::Frame {
                 stamp_ns, mission, ..
-            } => self
-                .failsafe
-                .arrival_time(self.last_now_ns, stamp_ns, mission),
+            } if self.failsafe.is_active(mission) => {
+                self.failsafe
+                    .arrival_time(self.last_now_ns, stamp_ns, mission)
+            }
             _ => self.last_now_ns.saturating_add(self.config.tick_period_ns),
         };
         self.process(now_ns, event)
@@ -361,6 +515,9 @@ impl Autopilot {
             failsafe_ticks: c.failsafe_ticks,
             contacts_rejected: self.tracker.counters().contacts_rejected,
             tracker_overflow: self.tracker.counters().overflow,
+            missions_accepted: self.missions_accepted,
+            missions_refused: self.missions_refused,
+            frames_foreign_mission: c.frames_foreign_mission,
         }
     }
 

@@ -8,6 +8,7 @@
 //!
 //! | cause | condition | reason | counter |
 //! |---|---|---|---|
+//! | no mission yet | no [`Mission`](portpilot_protocol::Mission) accepted since start | `NO_MISSION` (with `STALE_SENSORS`) | — |
 //! | no frame yet | no fresh frame since start | `STALE_SENSORS` | — |
 //! | stale | `now - arrival of the last fresh frame > stale_timeout_ns` | `STALE_SENSORS` | `stale_events` (entries) |
 //! | late | `seq` at most `reorder_window` below the last fresh frame's, stamp not later: a frame overtaken in flight, ignored (held over), not a fault | — | `frames_out_of_order` |
@@ -18,8 +19,9 @@
 //! | decode burst | `decode_burst` decoding failures (CRC or other) with no decodable frame between them | `CRC_FAILURE` | `frames_crc`, `frames_malformed` (every failure) |
 //! | policy | the network produced a non-finite mean or value | `POLICY_NON_FINITE` | `policy_non_finite` |
 //!
-//! A *fresh* frame is a decoded, valid frame whose `seq` and source stamp both advance
-//! past the last fresh frame's, by a plausible amount (`frames_ok` counts them).
+//! A *fresh* frame is a decoded, valid frame of the active mission whose `seq` and
+//! source stamp both advance past the last fresh frame's, by a plausible amount
+//! (`frames_ok` counts them).
 //! Freshness is timed by arrival on the autopilot's clock, never by the source stamp, so
 //! the two clocks need no common origin (only about the same rate, see *Timestamp
 //! plausibility*).
@@ -53,13 +55,32 @@
 //!
 //! # Missions
 //!
-//! A frame whose `mission` differs from the last fresh frame's starts a new voyage: it is
-//! fresh whatever its `seq` and stamp (the source may restart both with the voyage), the
-//! sequence re-bases on it, and the tick runs the policy from a zero state
-//! ([`Verdict::Run`]`{ reset_policy: true }`). A new mission is not a fault and does not
-//! release a latch. Gaps in `seq` between fresh frames of one mission count in
-//! `frames_missed` (a lost frame is ridden out on the held command; staleness decides
-//! when too many are lost).
+//! The active mission is set by [`Failsafe::start_mission`] alone, which the autopilot
+//! calls for an accepted `Mission` message from the mission authority; nothing in a
+//! frame can change it. A frame tagged with another mission number (a replayed frame of
+//! an earlier voyage, a frame in flight across a mission change, a forgery) is dropped
+//! and counted in `frames_foreign_mission`: it is neither fresh nor a fault, it does not
+//! touch the sequence, the stuck and backwards checks, the clock or the policy, so it
+//! cannot hold off staleness either. (Were a frame's number enough to start a voyage,
+//! a replayed frame of another voyage interleaved with the live stream would make every
+//! live frame after it read as new, so stuck and backwards detection would never fire,
+//! and the policy would be reset every tick.)
+//!
+//! A mission change is not a fault and does not release a latch. The next frame of the
+//! new mission is fresh whatever its `seq` and stamp (the source may restart both with
+//! the voyage), the sequence re-bases on it, on the frame schedule the clock takes its
+//! stamp ([`Failsafe::arrival_time`]), and the first tick to run the policy after the
+//! change runs it from a zero state ([`Verdict::Run`]`{ reset_policy: true }`). Until
+//! that frame arrives the last command is held, as for any tick with nothing new, and
+//! the stale timeout bounds how long.
+//!
+//! Before the first mission the vessel has no orders: every tick commands the
+//! minimum-risk state with `NO_MISSION` (and `STALE_SENSORS`: no frame can be fresh
+//! without a mission), and frames are dropped as foreign. The first fresh frame after
+//! the first mission releases the start-up latch at once, as below.
+//!
+//! Gaps in `seq` between fresh frames of one mission count in `frames_missed` (a lost
+//! frame is ridden out on the held command; staleness decides when too many are lost).
 //!
 //! # Latch and recovery
 //!
@@ -219,6 +240,9 @@ pub struct FailsafeCounters {
     pub frames_out_of_order: u64,
     /// Frames never received: `seq` gaps between fresh frames of one mission.
     pub frames_missed: u64,
+    /// Decoded, valid frames dropped for carrying another mission than the active one
+    /// (or arriving before the first mission).
+    pub frames_foreign_mission: u64,
     /// Entries into the stale condition (after at least one fresh frame).
     pub stale_events: u64,
     /// Entries into the stuck condition.
@@ -239,8 +263,11 @@ pub struct Failsafe {
     last: Option<(u64, u64)>,
     /// Autopilot time of the reference frame's arrival.
     last_ref_ns: u64,
-    /// Mission of the last fresh frame.
+    /// The active mission (set only by [`Failsafe::start_mission`]).
     mission: Option<u32>,
+    /// The active mission changed and the policy has not run since: the next run
+    /// starts from a zero state.
+    new_mission: bool,
     /// Whether the stale condition held on the previous tick (for counting entries).
     stale: bool,
     /// Consecutive non-advancing deliveries.
@@ -265,6 +292,7 @@ impl Failsafe {
             last: None,
             last_ref_ns: 0,
             mission: None,
+            new_mission: false,
             stale: false,
             stuck_run: 0,
             stuck: false,
@@ -275,11 +303,35 @@ impl Failsafe {
         }
     }
 
+    /// Makes `mission` the active mission: the autopilot has accepted a `Mission`
+    /// message with this number from the mission authority (see *Missions*). From now
+    /// on only frames of `mission` can be fresh; the next one re-bases the sequence,
+    /// and the next run resets the policy. Starting the active mission again is a no-op.
+    pub fn start_mission(&mut self, mission: u32) {
+        if self.mission == Some(mission) {
+            return;
+        }
+        self.mission = Some(mission);
+        self.new_mission = true;
+        self.last = None;
+        self.stuck_run = 0;
+        self.stuck = false;
+    }
+
+    /// The active mission's number; `None` before the first.
+    pub fn active_mission(&self) -> Option<u32> {
+        self.mission
+    }
+
+    /// Whether a frame of `mission` belongs to the active mission.
+    pub fn is_active(&self, mission: u32) -> bool {
+        self.mission == Some(mission)
+    }
+
     /// Judges this tick's input at `now_ns` (autopilot clock) and says what to do.
     pub fn on_frame(&mut self, now_ns: u64, event: FrameEvent) -> Verdict {
         let mut fault = Reasons::NONE;
         let mut fresh = false;
-        let mut new_mission = false;
         let first_frame = self.last_fresh_ns.is_none();
         match event {
             FrameEvent::Nothing => {}
@@ -296,21 +348,18 @@ impl Failsafe {
                 self.decode_run = 0;
                 fault = fault.with(Reasons::INVALID_FRAME);
             }
-            FrameEvent::Frame {
-                seq,
-                stamp_ns,
-                mission,
-            } => {
+            FrameEvent::Frame { mission, .. } if !self.is_active(mission) => {
+                // Not this voyage's: dropped, and nothing else (see *Missions*).
+                self.counters.frames_foreign_mission =
+                    self.counters.frames_foreign_mission.saturating_add(1);
+            }
+            FrameEvent::Frame { seq, stamp_ns, .. } => {
                 self.decode_run = 0;
                 if stamp_ns > MAX_STAMP_NS {
                     // No working clock reads this: refused, the sequence untouched.
                     self.counters.frames_invalid += 1;
                     fault = fault.with(Reasons::INVALID_FRAME);
                 } else {
-                    if self.mission.is_some_and(|m| m != mission) {
-                        new_mission = true;
-                        self.last = None;
-                    }
                     let lead_limit = now_ns
                         .saturating_sub(self.last_ref_ns)
                         .saturating_add(self.config.max_stamp_lead_ns);
@@ -357,7 +406,6 @@ impl Failsafe {
                             self.counters.frames_missed =
                                 self.counters.frames_missed.saturating_add(gap);
                         }
-                        self.mission = Some(mission);
                         self.counters.frames_ok += 1;
                         self.rebase(seq, stamp_ns, now_ns);
                         self.last_fresh_ns = Some(now_ns);
@@ -384,6 +432,7 @@ impl Failsafe {
             // Start-up: "no frame yet" was an absence, not a fault.
             self.latched = Reasons::NONE;
             self.good_run = 0;
+            self.new_mission = false;
             return Verdict::Run { reset_policy: true };
         }
         if !fault.is_empty() {
@@ -394,21 +443,25 @@ impl Failsafe {
             if self.good_run >= self.config.recovery_frames {
                 self.latched = Reasons::NONE;
                 self.good_run = 0;
+                self.new_mission = false;
                 return Verdict::Run { reset_policy: true };
             }
         }
         if !self.latched.is_empty() {
             self.counters.failsafe_ticks += 1;
-            let reasons = if fault.is_empty() {
+            let mut reasons = if fault.is_empty() {
                 self.latched.with(Reasons::RECOVERING)
             } else {
                 self.latched
             };
+            if self.mission.is_none() {
+                reasons = reasons.with(Reasons::NO_MISSION);
+            }
             return Verdict::Failsafe(reasons);
         }
         if fresh {
             Verdict::Run {
-                reset_policy: new_mission,
+                reset_policy: core::mem::take(&mut self.new_mission),
             }
         } else {
             Verdict::Hold
@@ -425,8 +478,10 @@ impl Failsafe {
 
     /// The autopilot time at which the frame schedule judges a frame stamped `stamp_ns`
     /// of `mission`, the previous tick having been at `prev_tick_ns`: the frames are the
-    /// clock there, within the plausibility limits (see *Timestamp plausibility*). The
-    /// first frame, and the first of a new mission, set the clock to their stamp. A later
+    /// clock there, within the plausibility limits (see *Timestamp plausibility*). A
+    /// frame of another mission than the active one leaves the clock where it is (the
+    /// autopilot takes it to have arrived a tick period later, as any frame it cannot
+    /// use). The first frame of the active mission sets the clock to its stamp. A later
     /// one advances it from the reference frame's arrival by as much as its stamp
     /// advanced over that frame's, and never moves it back: a frame whose stamp does not
     /// advance (late, repeated, restarted), and one that [`on_frame`](Self::on_frame)
@@ -437,12 +492,12 @@ impl Failsafe {
         if stamp_ns > MAX_STAMP_NS {
             return prev_tick_ns;
         }
+        if !self.is_active(mission) {
+            return prev_tick_ns;
+        }
         let Some((_, lt)) = self.last else {
             return stamp_ns;
         };
-        if self.mission != Some(mission) {
-            return stamp_ns;
-        }
         if stamp_ns <= lt {
             return prev_tick_ns;
         }
@@ -562,8 +617,15 @@ mod tests {
         );
     }
 
-    fn started() -> Failsafe {
+    /// A failsafe whose active mission is 0 (the frames of [`fr`]).
+    fn on_mission_0() -> Failsafe {
         let mut fs = Failsafe::new(FailsafeConfig::default());
+        fs.start_mission(0);
+        fs
+    }
+
+    fn started() -> Failsafe {
+        let mut fs = on_mission_0();
         run(
             &mut fs,
             &[
@@ -579,7 +641,7 @@ mod tests {
 
     #[test]
     fn no_frame_yet_is_failsafe_and_the_first_frame_releases_with_a_reset() {
-        let mut fs = Failsafe::new(FailsafeConfig::default());
+        let mut fs = on_mission_0();
         run(
             &mut fs,
             &[
@@ -601,7 +663,7 @@ mod tests {
 
     #[test]
     fn a_start_up_fault_needs_the_full_recovery() {
-        let mut fs = Failsafe::new(FailsafeConfig::default());
+        let mut fs = on_mission_0();
         run(
             &mut fs,
             &[(0, Invalid, V::F(or(STALE, Reasons::INVALID_FRAME)))],
@@ -610,32 +672,138 @@ mod tests {
         assert!(!fs.is_latched());
     }
 
-    #[test]
-    fn a_new_mission_rebases_and_resets_the_policy_without_a_fault() {
-        let mut fs = started();
-        let m = |seq, stamp_ns, mission| FrameEvent::Frame {
+    fn m(seq: u64, stamp_ns: u64, mission: u32) -> FrameEvent {
+        FrameEvent::Frame {
             seq,
             stamp_ns,
             mission,
-        };
+        }
+    }
+
+    #[test]
+    fn a_mission_change_rebases_and_resets_the_policy_without_a_fault() {
+        let mut fs = started();
+        // A frame of mission 1 before the change is foreign: dropped, nothing else.
+        run(&mut fs, &[(5, m(1, 0, 1), V::H)]);
+        assert_eq!(fs.counters().frames_foreign_mission, 1);
+        fs.start_mission(1);
+        assert_eq!(fs.active_mission(), Some(1));
         run(
             &mut fs,
             &[
+                // A frame of the old mission still in flight is foreign now.
+                (6, fr(5), V::H),
                 // Seq and stamp restart with mission 1: fresh, policy reset.
-                (5, m(1, 0, 1), V::RR),
-                (6, m(2, T, 1), V::R),
+                (6, m(1, 0, 1), V::RR),
+                (7, m(2, T, 1), V::R),
                 // Mission 1 again with a backwards seq is a fault as before.
-                (7, m(1, 2 * T, 1), V::F(Reasons::SEQ_BACKWARDS)),
+                (8, m(1, 2 * T, 1), V::F(Reasons::SEQ_BACKWARDS)),
             ],
         );
         let c = fs.counters();
         assert_eq!(c.frames_out_of_order, 1);
+        assert_eq!(c.frames_foreign_mission, 2);
         assert_eq!(c.frames_missed, 0, "a restart is not a gap");
-        // A new mission does not release a latch.
+        // Starting the active mission again changes nothing.
+        fs.start_mission(1);
         run(
             &mut fs,
-            &[(8, m(1, 0, 2), V::F(or(Reasons::SEQ_BACKWARDS, REC)))],
+            &[(9, m(2, 3 * T, 1), V::F(or(Reasons::SEQ_BACKWARDS, REC)))],
         );
+        // A new mission does not release a latch; its first run after the release
+        // resets the policy (the release does anyway).
+        fs.start_mission(2);
+        run(
+            &mut fs,
+            &[
+                (10, m(1, 0, 2), V::F(or(Reasons::SEQ_BACKWARDS, REC))),
+                (11, m(2, T, 2), V::F(or(Reasons::SEQ_BACKWARDS, REC))),
+                (12, m(3, 2 * T, 2), V::RR),
+                (13, m(4, 3 * T, 2), V::R),
+            ],
+        );
+    }
+
+    /// Issue 19, item 2: a replayed frame tagged with another mission, interleaved with
+    /// the live stream, is dropped and counted; it neither makes the live frames fresh
+    /// again nor resets the policy, so a frozen live source is still found stuck and a
+    /// restarted one backwards, and silence still goes stale.
+    #[test]
+    fn frames_of_another_mission_interleaved_with_the_live_stream_change_nothing() {
+        let replayed = m(900, 900 * T, 7);
+        let stuck = Reasons::SEQ_STUCK;
+        let mut fs = started();
+        run(
+            &mut fs,
+            &[
+                (5, fr(5), V::R),
+                (5, replayed, V::H),
+                (6, fr(6), V::R),
+                (6, replayed, V::H),
+                // The live source freezes at seq 6: three repeats, stuck as ever.
+                (7, fr(6), V::H),
+                (7, replayed, V::H),
+                (8, fr(6), V::H),
+                (8, replayed, V::H),
+                (9, fr(6), V::F(stuck)),
+                (9, replayed, V::F(or(stuck, REC))),
+                // 10 - 6 = 4 ticks since the last fresh frame: stale as well.
+                (10, replayed, V::F(or(stuck, STALE))),
+            ],
+        );
+        let c = fs.counters();
+        assert_eq!((c.stuck_events, c.frames_foreign_mission), (1, 6));
+        assert_eq!(fs.active_mission(), Some(0), "no frame changes the mission");
+
+        // Backwards: the live stream jumps back past the reorder window.
+        let mut fs = started();
+        run(
+            &mut fs,
+            &[
+                (5, fr(30), V::R),
+                (5, replayed, V::H),
+                (6, fr(2), V::F(Reasons::SEQ_BACKWARDS)),
+            ],
+        );
+        // Silence of the live stream goes stale however many foreign frames arrive.
+        let mut fs = started();
+        run(
+            &mut fs,
+            &[
+                (5, replayed, V::H),
+                (6, replayed, V::H),
+                (7, replayed, V::H),
+                (8, replayed, V::F(STALE)),
+            ],
+        );
+        assert_eq!(fs.counters().stale_events, 1);
+    }
+
+    #[test]
+    fn before_the_first_mission_every_tick_is_a_stop_and_frames_are_foreign() {
+        let mut fs = Failsafe::new(FailsafeConfig::default());
+        let none = or(STALE, Reasons::NO_MISSION);
+        run(
+            &mut fs,
+            &[
+                (0, Nothing, V::F(none)),
+                (1, fr(1), V::F(none)),
+                (2, fr(2), V::F(none)),
+                (3, CrcError, V::F(none)),
+            ],
+        );
+        let c = fs.counters();
+        assert_eq!((c.frames_ok, c.frames_foreign_mission), (0, 2));
+        assert_eq!((c.stale_events, c.failsafe_ticks), (0, 4));
+        assert_eq!(
+            fs.arrival_time(3 * T, 9 * T, 0),
+            3 * T,
+            "no clock from them"
+        );
+        // The first mission, then its first frame: released at once, from a zero state.
+        fs.start_mission(0);
+        run(&mut fs, &[(4, Nothing, V::F(STALE)), (5, fr(3), V::RR)]);
+        assert_eq!(fs.counters().frames_missed, 0);
     }
 
     #[test]
@@ -937,7 +1105,7 @@ mod tests {
 
     #[test]
     fn arrival_time_follows_plausible_stamps_and_never_winds_the_clock_back() {
-        let mut fs = Failsafe::new(FailsafeConfig::default());
+        let mut fs = on_mission_0();
         let lead = fs.config().max_stamp_lead_ns;
         // The first frame sets the clock, whatever its origin (below the limit).
         assert_eq!(fs.arrival_time(0, 7_000 * T, 0), 7_000 * T);
@@ -960,8 +1128,12 @@ mod tests {
         assert_eq!(fs.arrival_time(7_003 * T, 7_000 * T, 0), 7_003 * T);
         // A source slower than the watchdog does not move it back either.
         assert_eq!(fs.arrival_time(7_005 * T, 7_001 * T, 0), 7_005 * T);
-        // A new mission starts its own clock.
+        // A frame of another mission does not move it.
+        assert_eq!(fs.arrival_time(7_003 * T, 2 * T, 1), 7_003 * T);
+        // An accepted new mission starts its own clock at its first frame.
+        fs.start_mission(1);
         assert_eq!(fs.arrival_time(7_003 * T, 2 * T, 1), 2 * T);
+        assert_eq!(fs.arrival_time(7_003 * T, 2 * T, 0), 7_003 * T);
     }
 
     /// A small seeded generator (SplitMix64) for the property below.
@@ -988,16 +1160,20 @@ mod tests {
         let mut rng = Mix(19);
         for case in 0..20_000 {
             let mut fs = Failsafe::new(cfg);
+            fs.start_mission(0);
             let mut clock = 0u64;
             let (mut seq, mut stamp, mut mission) = (1u64, 0u64, 0u32);
             for _ in 0..(rng.next() % 24) {
-                match rng.next() % 8 {
+                match rng.next() % 9 {
                     0 => seq = rng.next(),
                     1 => stamp = rng.next(),
                     2 => stamp = u64::MAX - rng.next() % 4,
                     3 => stamp = MAX_STAMP_NS - rng.next() % (4 * T),
+                    // A frame of some mission, maybe not the active one.
                     4 => mission = (rng.next() % 3) as u32,
-                    5 => seq = seq.saturating_sub(rng.next() % 12),
+                    // An accepted mission change.
+                    5 => fs.start_mission((rng.next() % 3) as u32),
+                    6 => seq = seq.saturating_sub(rng.next() % 12),
                     _ => {
                         seq = seq.saturating_add(1);
                         stamp = stamp.saturating_add(T);
@@ -1008,7 +1184,12 @@ mod tests {
                     stamp_ns: stamp,
                     mission,
                 };
-                clock = fs.arrival_time(clock, stamp, mission);
+                clock = if fs.is_active(mission) {
+                    fs.arrival_time(clock, stamp, mission)
+                } else {
+                    // As the autopilot times a frame it cannot use.
+                    clock.saturating_add(T)
+                };
                 fs.on_frame(clock, event);
                 if rng.next().is_multiple_of(4) {
                     clock = clock.saturating_add(T);

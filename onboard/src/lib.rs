@@ -50,5 +50,5 @@ pub mod shield;
 pub mod stop;
 pub mod tracker;
 
-pub use autopilot::{Autopilot, AutopilotConfig, FrameInput};
+pub use autopilot::{Autopilot, AutopilotConfig, FrameInput, MissionOutcome, MissionRefusal};
 pub use policy::LoadError;

@@ -1,5 +1,7 @@
 //! Zero allocations in the tick: a counting global allocator watches >= 100 000 ticks
-//! that go through every failsafe cause and every shield outcome, on a small policy that
+//! that go through every failsafe cause, every shield outcome and every mission path (the
+//! ticks before the first mission, mission changes by message, a refused older mission,
+//! frames of another mission), on a small policy that
 //! can be driven to a non-finite output and on a hidden-128 policy, over both the wire
 //! path and the in-process path; then a deliberate allocation proves the counter live.
 #![allow(unsafe_code)] // the global allocator, and only here
@@ -7,12 +9,12 @@
 mod common;
 
 use common::{
-    boxed_in, clutter, config, head_on, open_water, plot_flood, quay_ahead, random_policy,
+    boxed_in, clutter, config, head_on, mission, open_water, plot_flood, quay_ahead, random_policy,
     trigger_policy,
 };
 use portpilot_onboard::autopilot::{Autopilot, FrameInput};
 use portpilot_protocol::messages::SensorFrame;
-use portpilot_protocol::{Command, Mode, Reasons, TICK_PERIOD_NS, WireMessage};
+use portpilot_protocol::{Command, Mission, Mode, Reasons, TICK_PERIOD_NS, WireMessage};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -79,11 +81,23 @@ enum Step {
     Invalid,
     Backwards,
     Repeat,
+    /// A new mission (message), then the first frame of its voyage.
+    NewMission,
+    /// A mission message of an older issue (refused), then an open-water frame.
+    OldMission,
+    /// A frame tagged with another mission than the active one.
+    Foreign,
 }
 
 /// One cycle of the script: every cause, each followed by enough good frames to
 /// recover (the release tick included).
 const CYCLE: &[(Step, u32)] = &[
+    // Before the first mission (first cycle): foreign frames, NO_MISSION.
+    (Step::Open, 2),
+    (Step::NewMission, 1),
+    (Step::Open, 5),
+    (Step::Foreign, 2),
+    (Step::OldMission, 1),
     (Step::Open, 5),
     (Step::HeadOn, 3),
     (Step::Quay, 3),
@@ -111,7 +125,11 @@ struct Driver {
     seq: u64,
     tick: u64,
     wire: [u8; SensorFrame::WIRE_LEN],
+    mission_wire: [u8; Mission::WIRE_LEN],
     in_process: bool,
+    /// The mission number and issue last given.
+    mission: u32,
+    issue: u64,
 }
 
 impl Driver {
@@ -119,6 +137,29 @@ impl Driver {
     fn step(&mut self, step: Step, aps: &mut [&mut Autopilot; 2]) -> [Command; 2] {
         let now = self.tick * TICK_PERIOD_NS;
         self.tick += 1;
+        let order = match step {
+            Step::NewMission => {
+                self.mission += 1;
+                self.issue += 1;
+                self.seq = 0;
+                Some(Mission {
+                    vessel_id: 1,
+                    ..mission(self.mission, self.issue)
+                })
+            }
+            Step::OldMission => Some(mission(self.mission.wrapping_sub(1), self.issue - 1)),
+            _ => None,
+        };
+        if let Some(m) = order {
+            for ap in aps.iter_mut() {
+                if self.in_process {
+                    ap.set_mission(&m);
+                } else {
+                    let n = m.encode(&mut self.mission_wire).unwrap_or(0);
+                    ap.mission_bytes(&self.mission_wire[..n]);
+                }
+            }
+        }
         let frame = match step {
             Step::Repeat => Some(open_water(self.seq, 2.0)),
             Step::Backwards => {
@@ -143,10 +184,22 @@ impl Driver {
                         goal_y: f32::NAN,
                         ..open_water(s, 2.0)
                     },
+                    Step::Foreign => SensorFrame {
+                        mission: self.mission.wrapping_add(100),
+                        ..open_water(s, 2.0)
+                    },
                     _ => open_water(s, 2.0),
                 })
             }
         };
+        let frame = frame.map(|f| SensorFrame {
+            mission: if matches!(step, Step::Foreign) {
+                f.mission
+            } else {
+                self.mission
+            },
+            ..f
+        });
         let mut out = [Command::default(); 2];
         for (ap, o) in aps.iter_mut().zip(out.iter_mut()) {
             *o = match frame {
@@ -175,7 +228,8 @@ impl Driver {
 
 #[test]
 fn the_tick_never_allocates_on_any_path() {
-    // Construction allocates (outside the counted region).
+    // Construction allocates (outside the counted region). No mission yet: the
+    // script gives the first.
     let mut small = Autopilot::from_policy(&trigger_policy(), config()).unwrap();
     let mut big =
         Autopilot::from_policy(&random_policy(128, 128, [128, 128], 4), config()).unwrap();
@@ -183,7 +237,10 @@ fn the_tick_never_allocates_on_any_path() {
         seq: 0,
         tick: 0,
         wire: [0u8; SensorFrame::WIRE_LEN],
+        mission_wire: [0u8; Mission::WIRE_LEN],
         in_process: false,
+        mission: 0,
+        issue: 0,
     };
     let mut seen = [Reasons::NONE; 2];
     let mut modes = [[false; 3]; 2];
@@ -236,6 +293,9 @@ fn the_tick_never_allocates_on_any_path() {
         ("policy_non_finite", s.policy_non_finite),
         ("shield_overrides", s.shield_overrides),
         ("failsafe_ticks", s.failsafe_ticks),
+        ("missions_accepted", s.missions_accepted),
+        ("missions_refused", s.missions_refused),
+        ("frames_foreign_mission", s.frames_foreign_mission),
     ] {
         assert!(v > 0, "{name} never counted");
     }

@@ -5,12 +5,16 @@
 mod common;
 
 use common::{
-    boxed_in, clutter, config, constant_policy, head_on, open_water, quay_ahead, small_policy,
-    trigger_policy,
+    boxed_in, clutter, config, constant_policy, head_on, mission, open_water, pilot, pilot_with,
+    quay_ahead, small_policy, trigger_policy,
 };
-use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig, FrameInput};
+use portpilot_onboard::autopilot::{
+    Autopilot, AutopilotConfig, FrameInput, MissionOutcome, MissionRefusal,
+};
 use portpilot_protocol::messages::SensorFrame;
-use portpilot_protocol::{Command, Mode, Reasons, TICK_PERIOD_NS, WireMessage};
+use portpilot_protocol::{
+    Command, Mission, Mode, Reasons, TICK_PERIOD_NS, Waypoint, WireError, WireMessage,
+};
 
 const T: u64 = TICK_PERIOD_NS;
 
@@ -22,7 +26,7 @@ fn bytes(f: &SensorFrame) -> Vec<u8> {
 
 fn straight_pilot() -> Autopilot {
     // Mean [0, 0.6]: yaw 0, surge 0.5 * 1.6 * 2.5 = 2 m/s.
-    Autopilot::from_policy(&constant_policy(0.0, 0.6), config()).unwrap()
+    pilot(&constant_policy(0.0, 0.6))
 }
 
 /// Ticks `n` open-water frames (seq `seq..`, ticks `tick..`) and returns the last command.
@@ -71,18 +75,21 @@ fn a_new_mission_restarts_the_policy_without_a_failsafe() {
             f
         })
         .collect();
-    let mut a = Autopilot::from_policy(&p, config()).unwrap();
+    let mut a = pilot(&p);
     for (k, f) in frames.iter().take(8).enumerate() {
         a.tick_frame(k as u64 * T, f);
     }
-    // The next voyage restarts seq and stamp at 1 under mission 1.
+    // The next voyage restarts seq and stamp at 1 under mission 1, ordered by message.
     let mut next = frames[8];
     next.seq = 1;
     next.stamp_ns = 0;
     next.mission = 1;
+    assert_eq!(a.set_mission(&mission(1, 2)), MissionOutcome::Started);
+    assert_eq!(a.mission().map(|m| (m.mission, m.issue)), Some((1, 2)));
     let c = a.tick_frame(8 * T, &next);
     assert_eq!((c.mode, c.reasons), (Mode::Autonomous, Reasons::NONE));
     let mut b = Autopilot::from_policy(&p, config()).unwrap();
+    assert_eq!(b.set_mission(&mission(1, 1)), MissionOutcome::Started);
     let fresh = b.tick_frame(0, &next);
     assert_eq!(
         (c.yaw_rate.to_bits(), c.surge_speed.to_bits()),
@@ -95,6 +102,197 @@ fn a_new_mission_restarts_the_policy_without_a_failsafe() {
         (s.frames_out_of_order, s.frames_missed, s.failsafe_ticks),
         (0, 0, 0)
     );
+    assert_eq!((s.missions_accepted, s.missions_refused), (2, 0));
+}
+
+/// Issue 19, item 2, end to end: a frame replayed from another voyage, interleaved with
+/// the live stream, used to read as a new mission, and with it every live frame after
+/// it as fresh again (the policy reset each time). Now it is dropped and counted, the
+/// policy runs on from its memory, and a frozen live source is still found stuck.
+#[test]
+fn replayed_frames_of_another_mission_do_not_reset_the_freshness_checks() {
+    let p = small_policy(9);
+    let live: Vec<SensorFrame> = (1..=10)
+        .map(|s| {
+            let mut f = open_water(s, 1.0 + 0.05 * s as f32);
+            f.own.r = 0.02 * (s % 5) as f32;
+            f
+        })
+        .collect();
+    let mut replayed = open_water(500, 1.5);
+    replayed.mission = 7;
+    replayed.stamp_ns = 123 * T;
+
+    // Reference: the live stream alone.
+    let mut clean = pilot(&p);
+    let want: Vec<Command> = live
+        .iter()
+        .map(|f| clean.tick_on_arrival(&bytes(f)))
+        .collect();
+
+    let mut ap = pilot(&p);
+    let mut got = Vec::new();
+    for f in &live {
+        got.push(ap.tick_on_arrival(&bytes(f)));
+        let c = ap.tick_on_arrival(&bytes(&replayed));
+        assert_eq!(c.sensor_seq, f.seq, "the replayed frame is not run");
+    }
+    let s = ap.status();
+    assert_eq!(s.frames_foreign_mission, 10);
+    assert_eq!((s.frames_ok, s.failsafe_ticks, s.stuck_events), (10, 0, 0));
+    assert_eq!(
+        ap.mission().map(|m| m.mission),
+        Some(0),
+        "no frame changes it"
+    );
+    // The live commands are those of the live stream alone: the policy kept its memory.
+    let demands = |cs: &[Command]| -> Vec<(u32, u32)> {
+        cs.iter()
+            .map(|c| (c.yaw_rate.to_bits(), c.surge_speed.to_bits()))
+            .collect()
+    };
+    assert_eq!(demands(&got), demands(&want));
+    assert_eq!(ap.network().hidden_state(), clean.network().hidden_state());
+
+    // The live source freezes; the replayed frame keeps arriving in between: stuck.
+    let frozen = bytes(&live[9]);
+    let mut last = Command::default();
+    for _ in 0..3 {
+        ap.tick_on_arrival(&frozen);
+        last = ap.tick_on_arrival(&bytes(&replayed));
+    }
+    assert_eq!(last.mode, Mode::Failsafe);
+    assert!(
+        last.reasons.contains(Reasons::SEQ_STUCK),
+        "{:?}",
+        last.reasons
+    );
+    assert_eq!(ap.status().stuck_events, 1);
+
+    // And on the deadline schedule: a restarted live stream is still backwards.
+    let mut ap = pilot(&p);
+    for (k, f) in live.iter().enumerate() {
+        ap.tick(2 * k as u64 * T, FrameInput::Bytes(&bytes(f)));
+        ap.tick((2 * k as u64 + 1) * T, FrameInput::Bytes(&bytes(&replayed)));
+    }
+    let c = ap.tick(20 * T, FrameInput::Bytes(&bytes(&live[0])));
+    assert!(
+        c.reasons.contains(Reasons::SEQ_BACKWARDS),
+        "{:?}",
+        c.reasons
+    );
+}
+
+#[test]
+fn before_the_first_mission_the_vessel_is_held_stopped_and_says_why() {
+    let mut ap = Autopilot::from_policy(&constant_policy(0.0, 0.6), config()).unwrap();
+    assert!(ap.mission().is_none());
+    let want = Reasons::NO_MISSION.with(Reasons::STALE_SENSORS);
+    assert_eq!(ap.last_command().reasons, want);
+    for k in 0..4 {
+        let b = bytes(&open_water(k, 2.0));
+        let input = if k == 0 {
+            FrameInput::Nothing
+        } else {
+            FrameInput::Bytes(&b)
+        };
+        let c = ap.tick(k * T, input);
+        assert_eq!((c.mode, c.reasons), (Mode::Failsafe, want), "tick {k}");
+        assert_eq!((c.yaw_rate, c.surge_speed, c.sensor_seq), (0.0, 0.0, 0));
+        assert!(c.validate().is_ok());
+    }
+    let s = ap.status();
+    assert_eq!((s.frames_ok, s.frames_foreign_mission), (0, 3));
+    assert_eq!((s.failsafe_ticks, s.stale_events), (4, 0));
+    // The frame schedule neither: its frames give no clock before a mission.
+    let c = ap.tick_on_arrival(&bytes(&open_water(4, 2.0)));
+    assert_eq!(
+        (c.mode, c.reasons, c.stamp_ns),
+        (Mode::Failsafe, want, 4 * T)
+    );
+    // A mission arrives: its first frame goes autonomous at once, from a zero state.
+    let mut m = vec![0u8; Mission::WIRE_LEN];
+    mission(0, 1).encode(&mut m).unwrap();
+    assert_eq!(ap.mission_bytes(&m), MissionOutcome::Started);
+    let c = ap.tick(5 * T, FrameInput::Bytes(&bytes(&open_water(5, 2.0))));
+    assert_eq!(
+        (c.mode, c.reasons, c.sensor_seq),
+        (Mode::Autonomous, Reasons::NONE, 5)
+    );
+    assert!((c.surge_speed - 2.0).abs() < 1e-5);
+}
+
+#[test]
+fn mission_messages_are_judged_by_their_issue() {
+    let mut ap = straight_pilot();
+    feed_open(&mut ap, 0, 1, 4);
+    let enc = |m: &Mission| {
+        let mut b = vec![0u8; Mission::WIRE_LEN];
+        m.encode(&mut b).unwrap();
+        b
+    };
+    let hidden = ap.network().hidden_state().to_vec();
+    // The active mission re-sent: nothing changes, the policy keeps its memory.
+    assert_eq!(
+        ap.mission_bytes(&enc(&mission(0, 1))),
+        MissionOutcome::Unchanged
+    );
+    assert_eq!(ap.network().hidden_state(), &hidden[..]);
+    // The same voyage under a higher issue with a route: amended, no reset.
+    let mut amended = mission(0, 3);
+    amended.route_len = 1;
+    amended.route[0] = Waypoint { x: 10.0, y: 200.0 };
+    assert_eq!(ap.mission_bytes(&enc(&amended)), MissionOutcome::Amended);
+    assert_eq!(ap.mission().map(|m| m.waypoints().len()), Some(1));
+    let c = ap.tick(4 * T, FrameInput::Bytes(&bytes(&open_water(5, 2.0))));
+    assert_eq!(c.mode, Mode::Autonomous);
+    // Older than the active issue: refused and counted, whatever its number.
+    for old in [mission(0, 2), mission(5, 1), mission(9, 0)] {
+        assert_eq!(
+            ap.mission_bytes(&enc(&old)),
+            MissionOutcome::Refused(MissionRefusal::OlderIssue {
+                issue: old.issue,
+                active: 3
+            })
+        );
+    }
+    // The active issue with other orders: refused.
+    assert_eq!(
+        ap.set_mission(&mission(4, 3)),
+        MissionOutcome::Refused(MissionRefusal::ConflictingIssue { issue: 3 })
+    );
+    // Another vessel's, a corrupted one, an invalid one: refused.
+    let other = Mission {
+        vessel_id: 2,
+        ..mission(4, 9)
+    };
+    assert_eq!(
+        ap.mission_bytes(&enc(&other)),
+        MissionOutcome::Refused(MissionRefusal::OtherVessel { vessel_id: 2 })
+    );
+    let mut bad = enc(&mission(4, 9));
+    bad[40] ^= 1;
+    assert!(matches!(
+        ap.mission_bytes(&bad),
+        MissionOutcome::Refused(MissionRefusal::Wire(WireError::CrcMismatch { .. }))
+    ));
+    assert!(matches!(
+        ap.mission_bytes(&bytes(&open_water(6, 2.0))),
+        MissionOutcome::Refused(MissionRefusal::Wire(WireError::TrailingBytes { .. }))
+    ));
+    let mut nan = mission(4, 9);
+    nan.goal_x = f32::NAN;
+    assert_eq!(
+        ap.set_mission(&nan),
+        MissionOutcome::Refused(MissionRefusal::Wire(WireError::NonFinite("goal_x")))
+    );
+    assert_eq!(ap.mission().map(|m| (m.mission, m.issue)), Some((0, 3)));
+    let s = ap.status();
+    assert_eq!((s.missions_accepted, s.missions_refused), (3, 8));
+    // None of it touched the voyage.
+    let c = ap.tick(5 * T, FrameInput::Bytes(&bytes(&open_water(6, 2.0))));
+    assert_eq!((c.mode, c.sensor_seq), (Mode::Autonomous, 6));
+    assert_eq!(ap.status().failsafe_ticks, 0);
 }
 
 #[test]
@@ -162,7 +360,7 @@ fn recovery_restarts_the_policy_from_a_zero_state() {
             f
         })
         .collect();
-    let mut a = Autopilot::from_policy(&p, config()).unwrap();
+    let mut a = pilot(&p);
     for (k, f) in frames.iter().take(20).enumerate() {
         a.tick_frame(k as u64 * T, f);
     }
@@ -176,7 +374,7 @@ fn recovery_restarts_the_policy_from_a_zero_state() {
     }
     assert_eq!(released.mode, Mode::Autonomous);
     // A fresh autopilot started on the same frame gives the same command.
-    let mut b = Autopilot::from_policy(&p, config()).unwrap();
+    let mut b = pilot(&p);
     let fresh = b.tick_frame(0, &frames[23]);
     assert_eq!(fresh.mode, Mode::Autonomous);
     assert_eq!(
@@ -211,6 +409,11 @@ fn the_shield_acts_inside_the_tick() {
     // A new mission starts from an empty track table: open water is open.
     let mut next = open_water(9, 2.0);
     next.mission = 1;
+    assert_eq!(ap.set_mission(&mission(1, 2)), MissionOutcome::Started);
+    assert!(
+        ap.tracks().iter().all(|t| !t.valid),
+        "emptied at the change"
+    );
     let c = ap.tick_frame(9 * T, &next);
     assert_eq!(c.mode, Mode::Autonomous);
     assert_eq!(ap.status().shield_overrides, 5);
@@ -220,7 +423,7 @@ fn the_shield_acts_inside_the_tick() {
         shield_enabled: false,
         ..config()
     };
-    let mut raw = Autopilot::from_policy(&constant_policy(0.0, 0.6), cfg).unwrap();
+    let mut raw = pilot_with(&constant_policy(0.0, 0.6), cfg);
     for k in 0..4 {
         raw.tick_frame(k * T, &open_water(k + 1, 2.0));
     }
@@ -230,7 +433,7 @@ fn the_shield_acts_inside_the_tick() {
 
 #[test]
 fn non_finite_policy_output_is_a_failsafe_and_recovers() {
-    let mut ap = Autopilot::from_policy(&trigger_policy(), config()).unwrap();
+    let mut ap = pilot(&trigger_policy());
     let c = feed_open(&mut ap, 0, 1, 4);
     assert_eq!(c.mode, Mode::Autonomous);
     assert!((c.surge_speed - 2.0).abs() < 1e-5);
@@ -298,9 +501,9 @@ fn record_a_equals_record_b_equals_replay_of_a() {
             })
             .collect()
     };
-    let mut a = Autopilot::from_policy(&p, config()).unwrap();
+    let mut a = pilot(&p);
     let rec_a = run(&mut a);
-    let mut b = Autopilot::from_policy(&p, config()).unwrap();
+    let mut b = pilot(&p);
     let rec_b = run(&mut b);
     let bits = |r: &[Command]| -> Vec<(u32, u32, u8, u32, u64)> {
         r.iter()
@@ -318,7 +521,7 @@ fn record_a_equals_record_b_equals_replay_of_a() {
     assert_eq!(bits(&rec_a), bits(&rec_b));
     assert_eq!(a.status(), b.status());
     // Replay: the commands of A encoded and decoded, and A's inputs re-run.
-    let mut replay = Autopilot::from_policy(&p, config()).unwrap();
+    let mut replay = pilot(&p);
     let rec_r = run(&mut replay);
     assert_eq!(bits(&rec_a), bits(&rec_r));
     let mut buf = vec![0u8; Command::WIRE_LEN];
@@ -347,7 +550,7 @@ fn status_round_trips_the_wire_and_records_timing() {
 #[test]
 fn every_command_is_finite_and_valid_under_random_inputs() {
     let p = small_policy(9);
-    let mut ap = Autopilot::from_policy(&p, config()).unwrap();
+    let mut ap = pilot(&p);
     let mut rng = common::Rng(77);
     for k in 0..3000u64 {
         let mut f = open_water(k + 1, rng.range(0.0, 3.0));

@@ -14,8 +14,8 @@
 
 mod common;
 
-use common::{Rng, config, random_obs, random_policy};
-use portpilot_onboard::autopilot::{Autopilot, FrameInput};
+use common::{Rng, pilot, random_obs, random_policy};
+use portpilot_onboard::autopilot::FrameInput;
 use portpilot_onboard::lstm::Network;
 use portpilot_onboard::shield::{Shield, ShieldConfig};
 use portpilot_protocol::messages::{OwnState, SensorFrame};
@@ -167,7 +167,7 @@ fn transit_frame(k: usize, rng: &mut Rng) -> SensorFrame {
 fn bench_tick_hidden_128() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let p = random_policy(128, 128, [128, 128], 1);
-    let mut ap = Autopilot::from_policy(&p, config()).unwrap();
+    let mut ap = pilot(&p);
     let mut rng = Rng(3);
     let frames: Vec<Vec<u8>> = (0..2400)
         .map(|k| {
@@ -466,7 +466,7 @@ impl ClosedLoop {
 fn bench_tick_closed_loop_hidden_128() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let p = random_policy(128, 128, [128, 128], 1);
-    let mut ap = Autopilot::from_policy(&p, config()).unwrap();
+    let mut ap = pilot(&p);
     let mut world = ClosedLoop::new();
     let mut wire = vec![0u8; SensorFrame::WIRE_LEN];
     let mut times = Vec::with_capacity(TICKS);

@@ -2,8 +2,9 @@
 //! port, the autopilot process connects to it, declares its liveliness token, answers
 //! every sensor frame with a command (frame schedule) or ticks on its own deadlines
 //! (deadline schedule), publishes its status, counts a corrupted frame, and on SIGTERM
-//! withdraws its token and exits cleanly with its final counters. `check` and `bench`
-//! are exercised too.
+//! withdraws its token and exits cleanly with its final counters. The test peer is the
+//! mission authority: it answers the autopilot's start-up query for its mission, and
+//! puts missions. `check` and `bench` are exercised too.
 #![cfg(feature = "node")]
 
 mod common;
@@ -17,7 +18,9 @@ use std::time::{Duration, Instant};
 use common::open_water;
 use portpilot_onboard::node::{NetConfig, free_loopback_port};
 use portpilot_protocol::keys::{self, Topic};
-use portpilot_protocol::{Command, Mode, SensorFrame, Status, TICK_PERIOD_NS, WireMessage};
+use portpilot_protocol::{
+    Command, Mission, Mode, SensorFrame, Status, TICK_PERIOD_NS, WireMessage,
+};
 use zenoh::Wait;
 
 const BIN: &str = env!("CARGO_BIN_EXE_portpilot-onboard");
@@ -42,12 +45,22 @@ fn frame(vessel: u32, seq: u64) -> Vec<u8> {
     b
 }
 
+/// Mission 0 (the frames' number) for `vessel`, under `issue`.
+fn mission(vessel: u32, number: u32, issue: u64) -> Vec<u8> {
+    let mut b = vec![0u8; Mission::WIRE_LEN];
+    Mission::direct(vessel, issue, number, 0.0, 400.0)
+        .encode(&mut b)
+        .unwrap();
+    b
+}
+
 struct Peer {
     session: zenoh::Session,
     cmds: Arc<Mutex<Vec<Command>>>,
     statuses: Arc<Mutex<Vec<Status>>>,
     alive: Arc<Mutex<Vec<bool>>>,
     _subs: Vec<zenoh::pubsub::Subscriber<()>>,
+    _queryable: zenoh::query::Queryable<()>,
     endpoint: String,
 }
 
@@ -90,12 +103,24 @@ fn peer(vessel: u32) -> Peer {
             .wait()
             .unwrap(),
     ];
+    // The mission authority's answer to the autopilot's start-up query.
+    let answer = mission(vessel, 0, 1);
+    let queryable = session
+        .declare_queryable(keys::key(vessel, Topic::Mission))
+        .callback(move |q| {
+            q.reply(keys::key(vessel, Topic::Mission), answer.clone())
+                .wait()
+                .unwrap();
+        })
+        .wait()
+        .unwrap();
     Peer {
         session,
         cmds,
         statuses,
         alive,
         _subs: subs,
+        _queryable: queryable,
         endpoint,
     }
 }
@@ -203,6 +228,9 @@ fn frame_schedule_answers_every_frame_and_stops_cleanly_on_sigterm() {
     assert_eq!(fin["frames_crc"], 1);
     assert_eq!(fin["frames_received"], n);
     assert_eq!(fin["publish_errors"], 0);
+    // The mission came as the answer to the start-up query, before the first frame.
+    assert_eq!(fin["missions_accepted"], 1, "{fin}");
+    assert_eq!(fin["frames_foreign_mission"], 0, "{fin}");
     let alive = Arc::clone(&p.alive);
     wait_for("the token's withdrawal", Duration::from_secs(10), || {
         alive.lock().unwrap().last() == Some(&false)
@@ -223,12 +251,32 @@ fn deadline_schedule_ticks_on_its_own_and_goes_stale_without_frames() {
         .declare_publisher(keys::key(vessel, Topic::Sensors))
         .wait()
         .unwrap();
-    // Frames for 3 s at 4 Hz (faster than the tick: only the latest is used).
+    let missions = p
+        .session
+        .declare_publisher(keys::key(vessel, Topic::Mission))
+        .wait()
+        .unwrap();
+    // Frames for 3 s at 4 Hz (faster than the tick: only the latest is used). Half-way,
+    // the mission authority orders mission 1, whose frames restart at seq 1; the
+    // frames of mission 0 still sent after that are dropped as foreign.
     let t0 = Instant::now();
     let mut seq = 0;
+    let mut changed = false;
     while t0.elapsed() < Duration::from_secs(3) {
         seq += 1;
-        publisher.put(frame(vessel, seq)).wait().unwrap();
+        if !changed && t0.elapsed() >= Duration::from_millis(1500) {
+            missions.put(mission(vessel, 1, 2)).wait().unwrap();
+            changed = true;
+            // One frame of the old voyage in flight.
+            publisher.put(frame(vessel, seq)).wait().unwrap();
+            seq = 1;
+        }
+        let mut f: SensorFrame = open_water(seq, 1.5);
+        f.vessel_id = vessel;
+        f.mission = u32::from(changed);
+        let mut b = vec![0u8; SensorFrame::WIRE_LEN];
+        f.encode(&mut b).unwrap();
+        publisher.put(b).wait().unwrap();
         std::thread::sleep(Duration::from_millis(250));
     }
     // Then silence: the autopilot keeps ticking and goes stale.
@@ -250,6 +298,12 @@ fn deadline_schedule_ticks_on_its_own_and_goes_stale_without_frames() {
     assert_eq!(last.mode, Mode::Failsafe, "stale after the frames stopped");
     assert_eq!(fin["stale_events"], 1, "{fin}");
     assert_eq!(fin["overruns"], 0, "{fin}");
+    assert_eq!(fin["missions_accepted"], 2, "{fin}");
+    assert_eq!(fin["missions_refused"], 0, "{fin}");
+    assert!(
+        fin["frames_foreign_mission"].as_u64().unwrap() <= 1,
+        "{fin}"
+    );
     // Deadlines are absolute: tick k is stamped near k * 500 ms of the autopilot clock.
     for w in cmds.windows(2) {
         let dt = w[1].stamp_ns - w[0].stamp_ns;
@@ -345,6 +399,8 @@ fn a_python_zenoh_peer_sends_frames_and_receives_commands() {
         all.extend(frame(vessel, seq));
     }
     std::fs::write(&path, &all).unwrap();
+    let mission_path = std::env::temp_dir().join(format!("pp-mission-{}.bin", std::process::id()));
+    std::fs::write(&mission_path, mission(vessel, 0, 1)).unwrap();
     let port = free_loopback_port().unwrap();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let child = Process::new(BIN)
@@ -367,10 +423,12 @@ fn a_python_zenoh_peer_sends_frames_and_receives_commands() {
         .args([&endpoint, &vessel.to_string()])
         .arg(&path)
         .arg(SensorFrame::WIRE_LEN.to_string())
+        .arg(&mission_path)
         .output()
         .unwrap();
     let fin = sigterm_and_collect(child);
     let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(&mission_path);
     assert!(
         out.status.success(),
         "zenoh_peer.py: {}",
@@ -401,6 +459,8 @@ fn a_python_zenoh_peer_sends_frames_and_receives_commands() {
         "the last frame was answered"
     );
     assert_eq!(fin["frames_ok"], n, "{fin}");
+    assert!(fin["missions_accepted"].as_u64().unwrap() >= 1, "{fin}");
+    assert_eq!(fin["missions_refused"], 0, "{fin}");
 }
 
 /// Issue 19, item 7: `run --password` put the password on the command line, where every

@@ -8,7 +8,7 @@ mod common;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 
-use common::{Rng, config, random_obs, random_policy};
+use common::{Rng, pilot, random_obs, random_policy};
 use portpilot_onboard::Autopilot;
 use portpilot_onboard::shared_weights::{path_for, share};
 
@@ -22,7 +22,7 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 }
 
 fn autopilot(seed: u64) -> Autopilot {
-    Autopilot::from_policy(&random_policy(128, 128, [128, 128], seed), config()).unwrap()
+    pilot(&random_policy(128, 128, [128, 128], seed))
 }
 
 fn fresh_dir(name: &str) -> PathBuf {

@@ -2,6 +2,8 @@
 //! crate does not depend on zenoh).
 //!
 //! ```text
+//! portpilot/<vessel>/mission   Mission       mission authority -> autopilot (put, and a
+//!                                            queryable answering with the active one)
 //! portpilot/<vessel>/sensors   SensorFrame   simulator or sensor bridge -> autopilot
 //! portpilot/<vessel>/cmd       Command       autopilot -> vessel / simulator
 //! portpilot/<vessel>/status    Status        autopilot -> monitor
@@ -10,6 +12,12 @@
 //! ```
 //!
 //! `<vessel>` is the decimal vessel id (`0`, `1`, ...).
+//!
+//! The mission has a key of its own so that changing it is an act of the mission
+//! authority (the simulator node in SIL, the sensor bridge on a vessel), which an access
+//! list can grant alone, rather than a field any sensor frame could flip. The authority
+//! puts each new mission and answers queries on the key with the vessel's active one, so
+//! an autopilot that starts late asks for its orders instead of waiting for the next.
 
 /// Root of every key.
 pub const ROOT: &str = "portpilot";
@@ -17,6 +25,8 @@ pub const ROOT: &str = "portpilot";
 /// The topics of one vessel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
+    /// Missions for the vessel's autopilot, from the mission authority.
+    Mission,
     /// Sensor frames for the vessel's autopilot.
     Sensors,
     /// Commands from the vessel's autopilot.
@@ -31,6 +41,7 @@ impl Topic {
     /// The key's last chunk.
     pub const fn suffix(self) -> &'static str {
         match self {
+            Self::Mission => "mission",
             Self::Sensors => "sensors",
             Self::Cmd => "cmd",
             Self::Status => "status",
@@ -40,6 +51,7 @@ impl Topic {
 
     fn from_suffix(s: &str) -> Option<Self> {
         match s {
+            "mission" => Some(Self::Mission),
             "sensors" => Some(Self::Sensors),
             "cmd" => Some(Self::Cmd),
             "status" => Some(Self::Status),
@@ -83,12 +95,19 @@ mod tests {
     #[test]
     fn keys_round_trip() {
         for v in [0u32, 7, 123, u32::MAX] {
-            for t in [Topic::Sensors, Topic::Cmd, Topic::Status, Topic::Alive] {
+            for t in [
+                Topic::Mission,
+                Topic::Sensors,
+                Topic::Cmd,
+                Topic::Status,
+                Topic::Alive,
+            ] {
                 assert_eq!(parse(&key(v, t)), Some((v, t)));
             }
         }
         assert_eq!(key(3, Topic::Cmd), "portpilot/3/cmd");
         assert_eq!(key_all(Topic::Sensors), "portpilot/*/sensors");
+        assert_eq!(key(0, Topic::Mission), "portpilot/0/mission");
     }
 
     #[test]

@@ -50,8 +50,9 @@ pub mod wire;
 
 pub use action::{ACTION_DIM, ActionSpec};
 pub use messages::{
-    AisReport, BOUNDARY_DIRS, Command, MAX_AIS_REPORTS, MAX_PLOTS, MAX_TRACKS, Mode,
-    RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, Reasons, SensorFrame, Status, Track,
+    AisReport, BOUNDARY_DIRS, Command, MAX_AIS_REPORTS, MAX_PLOTS, MAX_TRACKS, MAX_WAYPOINTS,
+    Mission, Mode, RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, Reasons, SensorFrame,
+    Status, Track, Waypoint,
 };
 pub use observation::{OBS_DIM, ObservationLayout, observe};
 pub use wire::{WireError, WireMessage};

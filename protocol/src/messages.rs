@@ -1,6 +1,7 @@
-//! The three messages of a SIL or onboard run: [`SensorFrame`] (simulator or sensors ->
-//! autopilot), [`Command`] (autopilot -> vessel) and [`Status`] (autopilot -> monitor).
-//! Fixed-size, `Copy`, no heap: they are filled and read inside the onboard tick.
+//! The four messages of a SIL or onboard run: [`Mission`] (mission authority ->
+//! autopilot), [`SensorFrame`] (simulator or sensors -> autopilot), [`Command`]
+//! (autopilot -> vessel) and [`Status`] (autopilot -> monitor). Fixed-size, `Copy`, no
+//! heap: they are filled and read inside the onboard tick.
 //!
 //! The field ranges accepted by `validate` are the physical envelope of a small port USV
 //! with generous margins; anything outside is a sensor or encoding fault, not data.
@@ -172,9 +173,11 @@ pub struct SensorFrame {
     pub seq: u64,
     /// Source timestamp (simulation or sensor clock), ns.
     pub stamp_ns: u64,
-    /// Mission (voyage) number: the source changes it whenever the vessel is given a new
-    /// voyage (a new goal, a new simulator episode). The autopilot starts its policy from
-    /// a fresh memory at a change, and `seq` and `stamp_ns` may restart with it.
+    /// The mission (voyage) this frame was sensed for: the number of the [`Mission`]
+    /// the vessel was given. It only tags the frame: the autopilot drops a frame whose
+    /// number is not its active mission's (and counts it), and nothing a frame carries
+    /// can change the active mission; only a [`Mission`] message on the mission key does.
+    /// `seq` and `stamp_ns` may restart with a new mission.
     pub mission: u32,
     /// Own navigation state.
     pub own: OwnState,
@@ -320,8 +323,10 @@ impl Reasons {
     pub const POLICY_NON_FINITE: Self = Self(1 << 13);
     /// Failsafe: latched, waiting for enough consecutive good frames to recover.
     pub const RECOVERING: Self = Self(1 << 14);
+    /// Failsafe: no [`Mission`] accepted yet; the vessel waits stopped for its orders.
+    pub const NO_MISSION: Self = Self(1 << 15);
     /// Every defined bit.
-    pub const ALL: Self = Self(0b111 | (0x7f << 8));
+    pub const ALL: Self = Self(0b111 | (0xff << 8));
 
     /// Whether every bit of `other` is set in `self`.
     #[inline]
@@ -432,4 +437,131 @@ pub struct Status {
     pub contacts_rejected: u64,
     /// New tracks the tracker refused because its table was full of confirmed tracks.
     pub tracker_overflow: u64,
+    /// [`Mission`] messages accepted (a re-sent mission counts once more).
+    pub missions_accepted: u64,
+    /// [`Mission`] messages refused: undecodable, another vessel's, an older issue than
+    /// the active mission's, or the active issue with other content.
+    pub missions_refused: u64,
+    /// Decoded, valid sensor frames dropped because they carry another mission number
+    /// than the active mission's (or arrived before any mission was accepted).
+    pub frames_foreign_mission: u64,
+}
+
+/// Waypoints a [`Mission`]'s route can hold.
+///
+/// A port transit is a handful of legs (out of a berth, along a fairway, round a
+/// breakwater, into the destination basin); 16 leave room for a channel with bends
+/// while keeping the message fixed-size (180 bytes on the wire).
+pub const MAX_WAYPOINTS: usize = 16;
+
+/// One waypoint of a route, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Waypoint {
+    /// East of the map origin, m.
+    pub x: f32,
+    /// North of the map origin, m.
+    pub y: f32,
+}
+
+/// A vessel's orders from the mission authority: which voyage it is on, where it goes
+/// and by which route.
+///
+/// The active mission is an explicit event, not a property of the sensor stream: an
+/// autopilot changes it only on an accepted `Mission` on its mission key (from the
+/// mission authority: the simulator node in SIL, the bridge on a vessel), never because
+/// a frame says so. A frame tagged with another number is dropped, so a replayed or
+/// forged frame cannot restart the failsafe's freshness checks or the policy.
+///
+/// `issue` orders the orders: the authority raises it for every mission it issues to
+/// the vessel and keeps it when it re-sends the same one, so a re-send is idempotent and
+/// a delayed older message is refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Mission {
+    /// The vessel ordered.
+    pub vessel_id: u32,
+    /// Issue number (the header's sequence number): increases with every mission issued
+    /// to the vessel; the same mission re-sent keeps it.
+    pub issue: u64,
+    /// The authority's clock when it issued the mission, ns.
+    pub stamp_ns: u64,
+    /// The mission (voyage) number frames of this voyage carry.
+    pub mission: u32,
+    /// Goal position east of the origin, m.
+    pub goal_x: f32,
+    /// Goal position north of the origin, m.
+    pub goal_y: f32,
+    /// Waypoints in use at the front of `route`, at most [`MAX_WAYPOINTS`]; 0: straight
+    /// to the goal.
+    pub route_len: u32,
+    /// The waypoints to pass, in order, before the goal (which is not repeated here);
+    /// unused slots are all zero.
+    pub route: [Waypoint; MAX_WAYPOINTS],
+}
+
+impl Default for Mission {
+    fn default() -> Self {
+        Self {
+            vessel_id: 0,
+            issue: 0,
+            stamp_ns: 0,
+            mission: 0,
+            goal_x: 0.0,
+            goal_y: 0.0,
+            route_len: 0,
+            route: [Waypoint::default(); MAX_WAYPOINTS],
+        }
+    }
+}
+
+impl Mission {
+    /// A mission straight to `(goal_x, goal_y)`, with no waypoints.
+    pub fn direct(vessel_id: u32, issue: u64, mission: u32, goal_x: f32, goal_y: f32) -> Self {
+        Self {
+            vessel_id,
+            issue,
+            mission,
+            goal_x,
+            goal_y,
+            ..Self::default()
+        }
+    }
+
+    /// The waypoints in use.
+    pub fn waypoints(&self) -> &[Waypoint] {
+        let n = (self.route_len as usize).min(MAX_WAYPOINTS);
+        self.route.get(..n).unwrap_or(&[])
+    }
+
+    /// Whether `other` gives the same orders (number, goal and route; the header aside).
+    pub fn same_orders(&self, other: &Self) -> bool {
+        self.mission == other.mission
+            && self.goal_x.to_bits() == other.goal_x.to_bits()
+            && self.goal_y.to_bits() == other.goal_y.to_bits()
+            && self.route_len == other.route_len
+            && self
+                .route
+                .iter()
+                .zip(other.route.iter())
+                .all(|(a, b)| a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits())
+    }
+
+    /// Checks every field: the route's length, the goal and the waypoints in use within
+    /// the frames' position envelope ([`MAX_ABS_POSITION_M`]), unused slots zero.
+    pub fn validate(&self) -> Result<(), FieldError> {
+        let p = MAX_ABS_POSITION_M;
+        check(self.goal_x, -p, p, "goal_x")?;
+        check(self.goal_y, -p, p, "goal_y")?;
+        if self.route_len as usize > MAX_WAYPOINTS {
+            return Err(FieldError::OutOfRange("route_len"));
+        }
+        for (i, w) in self.route.iter().enumerate() {
+            if i < self.route_len as usize {
+                check(w.x, -p, p, "route.x")?;
+                check(w.y, -p, p, "route.y")?;
+            } else if w.x.to_bits() != 0 || w.y.to_bits() != 0 {
+                return Err(FieldError::OutOfRange("route.unused"));
+            }
+        }
+        Ok(())
+    }
 }

@@ -1,4 +1,5 @@
-//! The fixed little-endian wire format of [`SensorFrame`], [`Command`] and [`Status`].
+//! The fixed little-endian wire format of [`SensorFrame`], [`Command`], [`Status`] and
+//! [`Mission`].
 //!
 //! Architecture invariant: this is the only wire encoding in the workspace. Encoding
 //! writes into the caller's buffer and decoding reads into a value on the caller's
@@ -43,12 +44,18 @@
 //!   boundary[B]                        B x 4
 //! Command (kind 2), 24 bytes:
 //!   sensor_seq:u64 yaw_rate surge_speed mode:u8 pad:[u8;3]=0 reasons:u32
-//! Status (kind 3), 136 bytes:
+//! Status (kind 3), 160 bytes:
 //!   mode:u8 pad:[u8;3]=0 last_tick_ns:u32 max_tick_ns:u32 pad:u32=0
 //!   ticks overruns frames_ok frames_crc frames_malformed frames_invalid
 //!   frames_out_of_order frames_missed stale_events stuck_events
 //!   policy_non_finite shield_overrides failsafe_ticks
-//!   contacts_rejected tracker_overflow                      15 x u64
+//!   contacts_rejected tracker_overflow missions_accepted
+//!   missions_refused frames_foreign_mission                 18 x u64
+//! Mission (kind 4), 144 bytes with W = 16 (the header's sequence number is the
+//! mission's issue number):
+//!   mission:u32 route_len:u32 (<= W)
+//!   goal: x y                          2 x 4
+//!   route[W]: x y (slots from route_len on all zero)        W x 8
 //! ```
 //!
 //! The **schema hash** is FNV-1a over the body's field list and its array sizes, so a
@@ -59,15 +66,16 @@
 //! # Decoding order
 //!
 //! Length (`ShortBuffer` / `TrailingBytes`; `UnknownVersion` instead when the header
-//! names another version, whose messages have other lengths) -> magic (`BadMagic`: not a
+//! names another version, whose messages have other lengths, and `SchemaMismatch` when
+//! it names this kind with another schema: a peer whose layout of it differs) -> magic (`BadMagic`: not a
 //! portpilot message at all) -> CRC (`CrcMismatch`: corrupted in flight) -> version -> kind -> schema ->
 //! fields (`NonFinite` / `OutOfRange`). With the CRC checked before anything but the
 //! magic, any single corrupted bit outside the magic is reported as a CRC mismatch.
 
 use crate::crc32c::crc32c;
 use crate::messages::{
-    BOUNDARY_DIRS, Command, FieldError, MAX_AIS_REPORTS, MAX_PLOTS, Mode, OwnState, RADAR_SECTORS,
-    Reasons, SensorFrame, Status,
+    BOUNDARY_DIRS, Command, FieldError, MAX_AIS_REPORTS, MAX_PLOTS, MAX_WAYPOINTS, Mission, Mode,
+    OwnState, RADAR_SECTORS, Reasons, SensorFrame, Status,
 };
 
 /// The four magic bytes that open every message.
@@ -89,6 +97,8 @@ pub enum Kind {
     Command = 2,
     /// [`Status`].
     Status = 3,
+    /// [`Mission`].
+    Mission = 4,
 }
 
 impl Kind {
@@ -98,6 +108,7 @@ impl Kind {
             1 => Some(Self::SensorFrame),
             2 => Some(Self::Command),
             3 => Some(Self::Status),
+            4 => Some(Self::Mission),
             _ => None,
         }
     }
@@ -426,10 +437,18 @@ pub trait WireMessage: Sized + Copy {
         let n = Self::WIRE_LEN;
         if buf.len() != n
             && let Ok(h) = peek_header(buf)
-            && h.version != VERSION
         {
-            // Another version's message has another length: say so, not "too short".
-            return Err(WireError::UnknownVersion(h.version));
+            // Another version's message, or this kind from a build with another layout,
+            // has another length: say so, not "too short".
+            if h.version != VERSION {
+                return Err(WireError::UnknownVersion(h.version));
+            }
+            if h.kind == Self::KIND as u8 && h.schema != Self::SCHEMA_HASH {
+                return Err(WireError::SchemaMismatch {
+                    expected: Self::SCHEMA_HASH,
+                    got: h.schema,
+                });
+            }
         }
         if buf.len() < n {
             return Err(WireError::ShortBuffer {
@@ -627,12 +646,13 @@ impl WireMessage for Command {
 
 impl WireMessage for Status {
     const KIND: Kind = Kind::Status;
-    const BODY_LEN: usize = 16 + 15 * 8;
+    const BODY_LEN: usize = 16 + STATUS_COUNTERS * 8;
     const SCHEMA_HASH: u32 = schema_hash(
         "Status{mode:u8;pad:[u8;3];last_tick_ns,max_tick_ns,pad:u32;ticks,overruns,frames_ok,\
          frames_crc,frames_malformed,frames_invalid,frames_out_of_order,frames_missed,\
          stale_events,stuck_events,policy_non_finite,shield_overrides,failsafe_ticks,\
-         contacts_rejected,tracker_overflow:u64}",
+         contacts_rejected,tracker_overflow,missions_accepted,missions_refused,\
+         frames_foreign_mission:u64}",
         &[],
     );
 
@@ -664,7 +684,7 @@ impl WireMessage for Status {
         if r.u32() != 0 {
             return Err(WireError::OutOfRange("pad"));
         }
-        let mut c = [0u64; 15];
+        let mut c = [0u64; STATUS_COUNTERS];
         for v in &mut c {
             *v = r.u64();
         }
@@ -679,9 +699,12 @@ impl WireMessage for Status {
     }
 }
 
+/// Counters in a [`Status`] body.
+const STATUS_COUNTERS: usize = 18;
+
 impl Status {
-    /// The fifteen counters in wire order.
-    fn counters(&self) -> [u64; 15] {
+    /// The counters in wire order.
+    fn counters(&self) -> [u64; STATUS_COUNTERS] {
         [
             self.ticks,
             self.overruns,
@@ -698,9 +721,12 @@ impl Status {
             self.failsafe_ticks,
             self.contacts_rejected,
             self.tracker_overflow,
+            self.missions_accepted,
+            self.missions_refused,
+            self.frames_foreign_mission,
         ]
     }
-    fn set_counters(&mut self, c: [u64; 15]) {
+    fn set_counters(&mut self, c: [u64; STATUS_COUNTERS]) {
         [
             self.ticks,
             self.overruns,
@@ -717,6 +743,54 @@ impl Status {
             self.failsafe_ticks,
             self.contacts_rejected,
             self.tracker_overflow,
+            self.missions_accepted,
+            self.missions_refused,
+            self.frames_foreign_mission,
         ] = c;
+    }
+}
+
+impl WireMessage for Mission {
+    const KIND: Kind = Kind::Mission;
+    const BODY_LEN: usize = 4 * (1 + 1 + 2) + 8 * MAX_WAYPOINTS;
+    const SCHEMA_HASH: u32 = schema_hash(
+        "Mission{mission,route_len:u32;goal:x,y:f32;route:[{x,y:f32};W]}",
+        &[MAX_WAYPOINTS],
+    );
+
+    fn header_fields(&self) -> (u32, u64, u64) {
+        (self.vessel_id, self.issue, self.stamp_ns)
+    }
+    fn set_header_fields(&mut self, vessel_id: u32, seq: u64, stamp_ns: u64) {
+        self.vessel_id = vessel_id;
+        self.issue = seq;
+        self.stamp_ns = stamp_ns;
+    }
+    fn write_body(&self, w: &mut Writer<'_>) {
+        w.u32(self.mission);
+        w.u32(self.route_len);
+        w.f32(self.goal_x);
+        w.f32(self.goal_y);
+        for p in &self.route {
+            w.f32(p.x);
+            w.f32(p.y);
+        }
+    }
+    fn read_body(&mut self, r: &mut Reader<'_>) -> Result<(), WireError> {
+        self.mission = r.u32();
+        self.route_len = r.u32();
+        self.goal_x = r.f32();
+        self.goal_y = r.f32();
+        for p in &mut self.route {
+            p.x = r.f32();
+            p.y = r.f32();
+        }
+        Ok(())
+    }
+    fn validate_fields(&self) -> Result<(), FieldError> {
+        self.validate()
+    }
+    fn empty() -> Self {
+        Self::default()
     }
 }

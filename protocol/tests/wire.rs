@@ -2,11 +2,12 @@
 //! every kind, every truncation, every single-bit flip, and random garbage.
 
 use portpilot_protocol::messages::{
-    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE,
-    MAX_AIS_REPORTS, MAX_PLOTS, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan,
+    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_ABS_POSITION_M, MAX_ABS_SURGE_DEMAND,
+    MAX_ABS_YAW_RATE, MAX_AIS_REPORTS, MAX_PLOTS, MAX_WAYPOINTS, OwnState, RADAR_MAX_RANGE_M,
+    RADAR_SECTORS, RadarPlot, RadarScan, Waypoint,
 };
 use portpilot_protocol::wire::{self, HEADER_LEN, Kind, WireError, WireMessage};
-use portpilot_protocol::{Command, Mode, Reasons, SensorFrame, Status};
+use portpilot_protocol::{Command, Mission, Mode, Reasons, SensorFrame, Status};
 use proptest::prelude::*;
 
 const CASES: u32 = 100_000;
@@ -162,7 +163,7 @@ fn status() -> impl Strategy<Value = Status> {
             any::<u32>(),
             any::<u32>(),
         ),
-        prop::array::uniform15(any::<u64>()),
+        prop::array::uniform18(any::<u64>()),
     )
         .prop_map(|((vessel_id, seq, stamp_ns, mode, last, max), c)| Status {
             vessel_id,
@@ -186,6 +187,32 @@ fn status() -> impl Strategy<Value = Status> {
             failsafe_ticks: c[12],
             contacts_rejected: c[13],
             tracker_overflow: c[14],
+            missions_accepted: c[15],
+            missions_refused: c[16],
+            frames_foreign_mission: c[17],
+        })
+}
+
+fn mission() -> impl Strategy<Value = Mission> {
+    let p = MAX_ABS_POSITION_M;
+    (
+        (any::<u32>(), any::<u64>(), any::<u64>(), any::<u32>()),
+        (-p..=p, -p..=p),
+        0..=MAX_WAYPOINTS,
+        prop::array::uniform16((-p..=p, -p..=p)),
+    )
+        .prop_map(|((vessel_id, issue, stamp_ns, number), (gx, gy), n, pts)| {
+            let mut m = Mission {
+                vessel_id,
+                issue,
+                stamp_ns,
+                ..Mission::direct(vessel_id, issue, number, gx, gy)
+            };
+            m.route_len = n as u32;
+            for (w, (x, y)) in m.route.iter_mut().zip(pts).take(n) {
+                *w = Waypoint { x, y };
+            }
+            m
         })
 }
 
@@ -221,6 +248,11 @@ proptest! {
     fn statuses_round_trip(s in status()) {
         round_trip(&s)?;
     }
+
+    #[test]
+    fn missions_round_trip(m in mission()) {
+        round_trip(&m)?;
+    }
 }
 
 proptest! {
@@ -236,6 +268,7 @@ proptest! {
         prop_assert!(SensorFrame::decode(&bytes).is_err());
         prop_assert!(Command::decode(&bytes).is_err());
         prop_assert!(Status::decode(&bytes).is_err());
+        prop_assert!(Mission::decode(&bytes).is_err());
         let _ = wire::peek_header(&bytes);
     }
 }
@@ -312,7 +345,127 @@ fn all_kinds() -> Vec<(Vec<u8>, Decode)> {
         }),
         (encoded(&cmd), |b| Command::decode(b).map(|_| ())),
         (encoded(&st), |b| Status::decode(b).map(|_| ())),
+        (encoded(&sample_mission()), |b| {
+            Mission::decode(b).map(|_| ())
+        }),
     ]
+}
+
+fn sample_mission() -> Mission {
+    let mut m = Mission::direct(3, 5, 17, 300.0, 250.0);
+    m.stamp_ns = 9_000_000_000;
+    m.route_len = 2;
+    m.route[0] = Waypoint { x: 50.0, y: 20.0 };
+    m.route[1] = Waypoint { x: 180.0, y: 90.0 };
+    m
+}
+
+#[test]
+fn mission_rejections_name_the_field() {
+    let mut buf = vec![0u8; Mission::WIRE_LEN];
+    let refused = |m: &Mission| {
+        let mut buf = vec![0u8; Mission::WIRE_LEN];
+        let enc = m.encode(&mut buf).map(|_| ());
+        m.encode_unvalidated(&mut buf).unwrap();
+        let dec = Mission::decode(&buf).map(|_| ());
+        assert_eq!(enc, dec, "the encoder refuses what the decoder does");
+        dec.unwrap_err()
+    };
+    let good = sample_mission();
+    assert_eq!(Mission::decode(&encoded(&good)), Ok(good));
+    assert_eq!(good.waypoints().len(), 2);
+
+    let mut m = good;
+    m.route_len = MAX_WAYPOINTS as u32 + 1;
+    assert_eq!(refused(&m), WireError::OutOfRange("route_len"));
+    m.route_len = u32::MAX;
+    assert_eq!(refused(&m), WireError::OutOfRange("route_len"));
+    assert!(
+        m.waypoints().len() <= MAX_WAYPOINTS,
+        "never reads past the route"
+    );
+
+    let mut m = good;
+    m.goal_x = f32::NAN;
+    assert_eq!(refused(&m), WireError::NonFinite("goal_x"));
+    let mut m = good;
+    m.goal_y = -MAX_ABS_POSITION_M * 1.01;
+    assert_eq!(refused(&m), WireError::OutOfRange("goal_y"));
+
+    let mut m = good;
+    m.route[1].x = f32::INFINITY;
+    assert_eq!(refused(&m), WireError::NonFinite("route.x"));
+    let mut m = good;
+    m.route[0].y = MAX_ABS_POSITION_M * 2.0;
+    assert_eq!(refused(&m), WireError::OutOfRange("route.y"));
+    // A slot past the route's length must be zero: one message, one encoding.
+    let mut m = good;
+    m.route[2].x = 1.0;
+    assert_eq!(refused(&m), WireError::OutOfRange("route.unused"));
+    let mut m = good;
+    m.route[MAX_WAYPOINTS - 1].y = f32::NAN;
+    assert_eq!(refused(&m), WireError::OutOfRange("route.unused"));
+
+    // A full route is accepted.
+    let mut m = good;
+    m.route_len = MAX_WAYPOINTS as u32;
+    for (i, w) in m.route.iter_mut().enumerate() {
+        *w = Waypoint {
+            x: i as f32 * 10.0,
+            y: -(i as f32),
+        };
+    }
+    m.encode(&mut buf).unwrap();
+    assert_eq!(Mission::decode(&buf), Ok(m));
+
+    // Another kind at the mission's length is not a mission, nor a mission another kind.
+    let mut b = encoded(&good);
+    b[5] = Kind::SensorFrame as u8;
+    reseal(&mut b);
+    assert_eq!(
+        Mission::decode(&b),
+        Err(WireError::WrongKind {
+            expected: Kind::Mission as u8,
+            got: 1
+        })
+    );
+    assert!(matches!(
+        SensorFrame::decode(&encoded(&good)),
+        Err(WireError::ShortBuffer { .. })
+    ));
+    assert!(matches!(
+        Mission::decode(&encoded(&sample_frame())),
+        Err(WireError::TrailingBytes { .. })
+    ));
+    // Another build's mission layout (here: 8 waypoints) is a schema mismatch.
+    let mut b = encoded(&good);
+    b.truncate(Mission::WIRE_LEN - 8 * 8);
+    b[8..12].copy_from_slice(&0x1234_5678u32.to_le_bytes());
+    reseal(&mut b);
+    assert!(matches!(
+        Mission::decode(&b),
+        Err(WireError::SchemaMismatch {
+            got: 0x1234_5678,
+            ..
+        })
+    ));
+}
+
+#[test]
+fn a_status_of_the_earlier_layout_is_a_schema_mismatch() {
+    // 15 counters, 136 bytes of body, under its own schema hash: refused as a peer
+    // with another layout, not as a truncated message.
+    let mut b = encoded(&Status::default());
+    b.truncate(32 + 136 + 4);
+    b[8..12].copy_from_slice(&0x0bad_0015u32.to_le_bytes());
+    reseal(&mut b);
+    assert_eq!(
+        Status::decode(&b),
+        Err(WireError::SchemaMismatch {
+            expected: Status::SCHEMA_HASH,
+            got: 0x0bad_0015
+        })
+    );
 }
 
 #[test]
@@ -530,7 +683,15 @@ fn encode_refuses_a_short_output_buffer() {
 fn sizes_and_header_are_as_documented() {
     assert_eq!(SensorFrame::WIRE_LEN, 32 + 828 + 4);
     assert_eq!(Command::WIRE_LEN, 32 + 24 + 4);
-    assert_eq!(Status::WIRE_LEN, 32 + 136 + 4);
+    assert_eq!(Status::WIRE_LEN, 32 + 160 + 4);
+    assert_eq!(Mission::WIRE_LEN, 32 + 144 + 4);
+    let m = encoded(&sample_mission());
+    let h = wire::peek_header(&m).unwrap();
+    assert_eq!(
+        (h.kind, h.vessel_id, h.seq, h.stamp_ns),
+        (4, 3, 5, 9_000_000_000),
+        "the header's sequence number is the issue"
+    );
     let b = encoded(&sample_frame());
     assert_eq!(&b[..4], b"PPLT");
     let h = wire::peek_header(&b).unwrap();

@@ -27,7 +27,7 @@ use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig, FrameInput};
 use portpilot_onboard::lstm::PackedWeights;
 use portpilot_protocol::crc32c::crc32c;
 use portpilot_protocol::wire::{HEADER_LEN, TRAILER_LEN, WireError, WireMessage};
-use portpilot_protocol::{Command, Mode, SensorFrame, TICK_PERIOD_NS};
+use portpilot_protocol::{Command, Mission, Mode, SensorFrame, TICK_PERIOD_NS};
 use portpilot_sim::vessel::Demand;
 use portpilot_sim::world::{World, WorldConfig};
 use portpilot_trainer::checkpoint::{self, Checkpoint, NetState, RunState};
@@ -281,6 +281,12 @@ fn autopilot_faults(n: u64, rng: &mut Rng, tally: &mut Tally) {
             tick += 1;
             w.sense(0, &mut frame);
             frame.vessel_id = 0;
+            // The campaign is the vessel's mission authority: the voyage's orders first.
+            if ap.mission().is_none_or(|m| m.mission != frame.mission) {
+                let issue = ap.mission().map_or(1, |m| m.issue + 1);
+                let m = Mission::direct(0, issue, frame.mission, frame.goal_x, frame.goal_y);
+                ap.set_mission(&m);
+            }
             frame.encode(&mut wire).unwrap();
             if words.is_empty() {
                 words = float_words(&wire);

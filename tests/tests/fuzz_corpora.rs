@@ -11,7 +11,7 @@ use portpilot_protocol::crc32c::crc32c;
 use portpilot_protocol::geo::GeoOrigin;
 use portpilot_protocol::policy::{Expect, Policy};
 use portpilot_protocol::wire::{self, TRAILER_LEN, WireMessage};
-use portpilot_protocol::{Command, SensorFrame, Status, TICK_PERIOD_NS, WireError};
+use portpilot_protocol::{Command, Mission, SensorFrame, Status, TICK_PERIOD_NS, WireError};
 
 fn corpus(target: &str) -> Vec<(PathBuf, Vec<u8>)> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -53,7 +53,9 @@ fn the_wire_decoder_corpus_replays_cleanly() {
     .unwrap();
     let mut ap = Autopilot::new(&policy, AutopilotConfig::default()).unwrap();
     let mut tick = 0u64;
+    let mut missions = 0;
     for (path, raw) in corpus("wire_decode") {
+        missions += usize::from(Mission::decode(&raw).is_ok());
         let mut sealed = raw.clone();
         if let Some(n) = sealed.len().checked_sub(TRAILER_LEN) {
             let crc = crc32c(&sealed[..n]);
@@ -64,6 +66,12 @@ fn the_wire_decoder_corpus_replays_cleanly() {
             round_trip::<SensorFrame>(data);
             round_trip::<Command>(data);
             round_trip::<Status>(data);
+            round_trip::<Mission>(data);
+            let _ = ap.mission_bytes(data);
+            if let Ok(f) = SensorFrame::decode(data) {
+                let issue = ap.mission().map_or(1, |m| m.issue.saturating_add(1));
+                let _ = ap.set_mission(&Mission::direct(f.vessel_id, issue, f.mission, 0.0, 0.0));
+            }
             tick += 1;
             let c = ap.tick(tick * TICK_PERIOD_NS, FrameInput::Bytes(data));
             assert!(c.validate().is_ok(), "{}: {c:?}", path.display());
@@ -71,6 +79,8 @@ fn the_wire_decoder_corpus_replays_cleanly() {
             assert!(c.validate().is_ok(), "{}: {c:?}", path.display());
         }
     }
+    assert!(missions >= 2, "the corpus holds mission seeds");
+    assert!(ap.status().missions_accepted > 0 && ap.status().frames_ok > 0);
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Security of the SIL network: with the simulator's user/password dictionary and access
 //! list on, a command published by anyone but vessel i's autopilot never reaches the
-//! simulator node, and so is never applied; a peer without credentials gets no session.
+//! simulator node, and so is never applied; a mission published by anyone but the
+//! simulator never reaches an autopilot; a peer without credentials gets no session.
 //! The same publications on an open network do arrive (the control that shows the
 //! check can fail).
 
@@ -16,7 +17,7 @@ use portpilot_hil::simnode::{Clock, NodeConfig, Observer, WorldSource};
 use portpilot_onboard::node::{NetConfig, free_loopback_port};
 use portpilot_protocol::keys::{self, Topic};
 use portpilot_protocol::wire::WireMessage;
-use portpilot_protocol::{Command, Mode, Status};
+use portpilot_protocol::{Command, Mission, Mode, Status};
 use portpilot_sim::world::WorldConfig;
 use portpilot_trainer::eval::{OnboardPilot, Source, evaluate_pilot};
 use zenoh::Wait;
@@ -57,11 +58,25 @@ fn peer(connect: &str, config: Option<&Path>) -> NetConfig {
     }
 }
 
-/// Counts the commands the listening node receives, by (key vessel, forged?).
+/// Counts the commands the listening node receives, by (key vessel, forged?), and the
+/// forged missions it receives: every autopilot's only link is to that node, so what
+/// does not reach it reaches no autopilot. (Secured, the access list stops a vessel's
+/// mission twice: no vessel link may put one, and none is told of a mission subscriber
+/// but its own.)
 #[derive(Default)]
 struct Seen {
     legit: [AtomicU64; 2],
     forged: [AtomicU64; 2],
+    missions: AtomicU64,
+}
+
+/// A mission that would take vessel `vessel` off its voyage, under an issue above any
+/// the simulator gives.
+fn forged_mission(vessel: u32) -> Vec<u8> {
+    let m = Mission::direct(vessel, FORGED, 4_000_000_000, 0.0, 0.0);
+    let mut b = vec![0u8; Mission::WIRE_LEN];
+    m.encode(&mut b).unwrap();
+    b
 }
 
 /// Opens a listening "simulator" session (secured or open), a session for each
@@ -100,6 +115,14 @@ fn exchange(secure: bool) -> (Arc<Seen>, bool) {
     let creds = |c| secure.then_some(c);
     let vessel0 = peer(&ep, creds(c0.as_path())).open().unwrap();
     let vessel1 = peer(&ep, creds(c1.as_path())).open().unwrap();
+    let s3 = Arc::clone(&seen);
+    let _missions = sim
+        .declare_subscriber(keys::key_all(Topic::Mission))
+        .callback(move |_| {
+            s3.missions.fetch_add(1, Ordering::Relaxed);
+        })
+        .wait()
+        .unwrap();
     // A peer with vessel 0's user name and a wrong password.
     let bad = dir.join("bad.json5");
     std::fs::write(
@@ -120,6 +143,10 @@ fn exchange(secure: bool) -> (Arc<Seen>, bool) {
         .unwrap();
     let impostor = vessel1
         .declare_publisher(keys::key(0, Topic::Cmd))
+        .wait()
+        .unwrap();
+    let mission_impostor = vessel1
+        .declare_publisher(keys::key(0, Topic::Mission))
         .wait()
         .unwrap();
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -145,6 +172,7 @@ fn exchange(secure: bool) -> (Arc<Seen>, bool) {
         .unwrap();
         p1.put(l1).wait().unwrap();
         impostor.put(forged(0, n)).wait().unwrap();
+        mission_impostor.put(forged_mission(0)).wait().unwrap();
         n += 1;
         std::thread::sleep(Duration::from_millis(2));
     }
@@ -171,6 +199,11 @@ fn the_access_list_drops_an_impostors_commands_and_refuses_bad_credentials() {
         "vessel 1 published on vessel 0's key: nothing may arrive"
     );
     assert!(!intruder, "a wrong password must not get a session");
+    assert_eq!(
+        seen.missions.load(Ordering::Relaxed),
+        0,
+        "vessel 1 published a mission for vessel 0: it may not pass the simulator"
+    );
 
     // The control: on an open network the same impostor's commands do arrive.
     let (open, _) = exchange(false);
@@ -178,6 +211,10 @@ fn the_access_list_drops_an_impostors_commands_and_refuses_bad_credentials() {
     assert!(
         open.forged[0].load(Ordering::Relaxed) > 0,
         "without the access list the impostor reaches the node"
+    );
+    assert!(
+        open.missions.load(Ordering::Relaxed) > 0,
+        "without the access list the impostor's missions reach the simulator"
     );
 }
 
@@ -195,6 +232,7 @@ struct Watch {
 }
 
 impl Observer for Watch {
+    fn mission(&mut self, _: u32, _: u64, _: &[u8]) {}
     fn sensor(&mut self, _: u32, _: u64, _: &[u8]) {}
     fn command(&mut self, _: u32, _: u64, bytes: &[u8]) {
         if let Ok(c) = Command::decode(bytes) {
@@ -302,6 +340,12 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
                 .declare_publisher(keys::key(1, Topic::Status))
                 .wait()
                 .unwrap();
+            // Missions for both vessels, its own included: only the simulator may give one.
+            let missions = [0, 1].map(|v| {
+                s.declare_publisher(keys::key(v, Topic::Mission))
+                    .wait()
+                    .unwrap()
+            });
             let mut mark = vec![0u8; Status::WIRE_LEN];
             Status {
                 vessel_id: 1,
@@ -314,6 +358,9 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
             while !stop.load(Ordering::Relaxed) {
                 p.put(forged(0, n)).wait().unwrap();
                 st.put(mark.clone()).wait().unwrap();
+                for (v, m) in missions.iter().enumerate() {
+                    m.put(forged_mission(v as u32)).wait().unwrap();
+                }
                 if up.load(Ordering::Relaxed) {
                     published.fetch_add(1, Ordering::Relaxed);
                 }
@@ -362,6 +409,13 @@ fn a_secured_sil_run_is_untouched_by_an_impostor_flooding_commands() {
     );
     assert_eq!(report.run.refused_commands, 0);
     assert_eq!(report.run.lockstep_timeouts, 0);
+    // Every autopilot took exactly the simulator's missions, one per episode, and never
+    // saw a forged one (it would have been accepted: its issue is above theirs).
+    for (v, st) in &report.run.statuses {
+        assert_eq!(st.missions_refused, 0, "vessel {v}");
+        assert_eq!(st.frames_foreign_mission, 0, "vessel {v}");
+    }
+    assert_eq!(report.run.missions_sent, report.run.episodes.len() as u64);
 
     // The run is exactly the in-process autopilot's on the same episodes.
     let bytes = std::fs::read(&policy).unwrap();

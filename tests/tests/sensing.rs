@@ -12,7 +12,7 @@
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
 use portpilot_protocol::frame::body_to_world;
 use portpilot_protocol::observation::TRACK_FEATURES;
-use portpilot_protocol::{ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, WireMessage};
+use portpilot_protocol::{ActionSpec, MAX_TRACKS, Mission, OBS_DIM, SensorFrame, WireMessage};
 use portpilot_sim::batch::Batch;
 use portpilot_sim::map;
 use portpilot_sim::sensors::{AisClass, SensorModel};
@@ -125,6 +125,17 @@ fn the_autopilot_fed_wire_bytes_holds_the_tracks_training_observed() {
             let f = &b.frames[a];
             if f.seq == 0 {
                 continue;
+            }
+            // A new episode's orders before its first frame, as the simulator node gives.
+            if ap.mission().is_none_or(|m| m.mission != f.mission) {
+                let issue = ap.mission().map_or(1, |m| m.issue + 1);
+                ap.set_mission(&Mission::direct(
+                    f.vessel_id,
+                    issue,
+                    f.mission,
+                    f.goal_x,
+                    f.goal_y,
+                ));
             }
             f.encode(&mut wire).unwrap();
             ap.tick_on_arrival(&wire);

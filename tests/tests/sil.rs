@@ -74,6 +74,9 @@ struct Stall<'a> {
 }
 
 impl Observer for Stall<'_> {
+    fn mission(&mut self, v: u32, t_ns: u64, b: &[u8]) {
+        self.inner.mission(v, t_ns, b);
+    }
     fn sensor(&mut self, v: u32, t_ns: u64, b: &[u8]) {
         self.inner.sensor(v, t_ns, b);
     }
@@ -145,18 +148,29 @@ fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
     assert_eq!(report.run.episodes, ref_eps);
     assert!(reference.episodes >= 8);
 
-    // Every autopilot ran clean: one tick per frame, no failsafe.
+    // Every autopilot ran clean: one tick per frame, no failsafe, and every episode's
+    // mission (sent by the node before the episode's first frame) taken in time.
+    let sent = report.run.missions_sent;
+    assert_eq!(
+        sent,
+        report.run.episodes.len() as u64,
+        "a mission per USV-episode"
+    );
     for (v, a) in report.autopilots.iter().enumerate() {
         assert_eq!(a["frames_crc"], 0, "vessel {v}: {a}");
         assert_eq!(a["failsafe_ticks"], 0, "vessel {v}: {a}");
         assert_eq!(a["frames_missed"], 0, "vessel {v}: {a}");
         assert_eq!(a["ticks"], a["frames_ok"], "vessel {v}: {a}");
+        assert_eq!(a["missions_accepted"], sent / 4, "vessel {v}: {a}");
+        assert_eq!(a["missions_refused"], 0, "vessel {v}: {a}");
+        assert_eq!(a["frames_foreign_mission"], 0, "vessel {v}: {a}");
     }
 
-    // record(A) == replay(A).
+    // record(A) == replay(A), the missions fed in their recorded place.
     let r = replay(&path, &policy, true).unwrap();
     assert!(r.complete);
     assert_eq!(r.vessels, 4);
+    assert_eq!(r.missions, sent, "{r:?}");
     assert!(r.commands > 1000, "{r:?}");
     assert_eq!(r.mismatches, 0, "{r:?}");
 
@@ -209,6 +223,9 @@ fn lockstep_sil_equals_in_process_eval_replays_identically_and_reads_back() {
         assert_eq!(count(&c), written.count(&c), "{c}");
         assert_eq!(count(&s), count(&c), "one command per frame in lockstep");
         assert!(count(&s) > 100);
+        let m = format!("portpilot/{vessel}/mission");
+        assert_eq!(count(&m), written.count(&m), "{m}");
+        assert_eq!(count(&m), sent / 4, "{m}");
         let radar = channels.iter().find(|ch| {
             ch["schema_name"] == "foxglove.LaserScan"
                 && ch["topic"]

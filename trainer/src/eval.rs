@@ -23,7 +23,7 @@ use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
 use portpilot_protocol::policy::{Expect, Policy};
 use portpilot_protocol::{
-    ACTION_DIM, ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, Track, WireMessage,
+    ACTION_DIM, ActionSpec, MAX_TRACKS, Mission, OBS_DIM, SensorFrame, Track, WireMessage,
 };
 use portpilot_sim::batch::Batch;
 use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
@@ -115,10 +115,18 @@ impl<P: Pilot + ?Sized> Pilot for Box<P> {
 /// autopilot), shield and failsafe included, its `Command` applied as the vessel's
 /// demands. The reference the SIL runs are compared with: same episodes, same bytes,
 /// same commands.
+///
+/// It is each autopilot's mission authority too, as the simulator node is in SIL: at
+/// each episode start (the first frame of a new episode) it hands the autopilot that
+/// episode's [`Mission`] as wire bytes, with the USV's goal and the next issue number,
+/// before the frame.
 pub struct OnboardPilot {
     aps: Vec<Autopilot>,
     spec: ActionSpec,
     wire: Vec<u8>,
+    mission_wire: Vec<u8>,
+    /// Per slot: the mission number last given and its issue.
+    missions: Vec<Option<(u32, u64)>>,
 }
 
 impl OnboardPilot {
@@ -147,9 +155,11 @@ impl OnboardPilot {
             .first()
             .map_or(ActionSpec::default(), |ap| ap.network().action_spec());
         Ok(Self {
+            missions: vec![None; aps.len()],
             aps,
             spec,
             wire: vec![0; SensorFrame::WIRE_LEN],
+            mission_wire: vec![0; Mission::WIRE_LEN],
         })
     }
 }
@@ -160,12 +170,25 @@ impl Pilot for OnboardPilot {
     }
 
     fn reset(&mut self, _agent: usize) {
-        // A new episode is a new mission in the frame: the autopilot restarts itself.
+        // The episode's mission is given with its first frame (see `act`).
     }
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
         for (a, ap) in self.aps.iter_mut().enumerate() {
             let f = &input.frames[a];
+            let given = self.missions[a];
+            if f.seq != 0 && given.is_none_or(|(number, _)| number != f.mission) {
+                // A new episode: its orders, before its first frame.
+                let issue = given.map_or(1, |(_, issue)| issue + 1);
+                let m = Mission {
+                    stamp_ns: f.stamp_ns,
+                    ..Mission::direct(f.vessel_id, issue, f.mission, f.goal_x, f.goal_y)
+                };
+                if m.encode(&mut self.mission_wire).is_ok() {
+                    ap.mission_bytes(&self.mission_wire);
+                }
+                self.missions[a] = Some((f.mission, issue));
+            }
             let (yaw, surge) = if f.seq == 0 || f.encode(&mut self.wire).is_err() {
                 // Not under way (or a frame the wire format refuses): stop.
                 (0.0, 0.0)

@@ -31,6 +31,10 @@
 //!   setup must fill them from a radar/lidar bridge or the map's ray caster before the
 //!   frame is published, or accept that the shield sees no land.
 //! * `goal_x, goal_y`: not an NMEA quantity; set by [`NmeaBridge::set_goal`].
+//! * `mission`: the number of the bridge's [`Mission`] ([`NmeaBridge::mission`]): the
+//!   bridge is its vessel's mission authority, and for now its orders are the
+//!   configured goal. Each [`NmeaBridge::set_goal`] issues a new mission (number and
+//!   issue +1), which the bridge process puts on the vessel's mission key.
 //!
 //! SensorFrame carries no per-field validity, so [`FrameStatus`] reports which own-ship
 //! inputs were fresh; the publisher should not publish (or the autopilot's failsafe
@@ -39,7 +43,7 @@
 use portpilot_protocol::frame::{heading_from_compass_deg, world_to_body, wrap_2pi};
 use portpilot_protocol::geo::GeoOrigin;
 use portpilot_protocol::messages::{
-    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_AIS_REPORTS, MAX_PLOTS, OwnState,
+    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_AIS_REPORTS, MAX_PLOTS, Mission, OwnState,
     RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, SensorFrame,
 };
 
@@ -250,6 +254,8 @@ pub struct NmeaBridge {
     framer: LineFramer,
     core: Core,
     goal: (f32, f32),
+    /// Number and issue of the current mission (0, 0 until a goal is set).
+    mission: (u32, u64),
     seq: u64,
 }
 
@@ -298,6 +304,7 @@ impl NmeaBridge {
             },
             config,
             goal: (0.0, 0.0),
+            mission: (0, 0),
             seq: 0,
         }
     }
@@ -337,9 +344,29 @@ impl NmeaBridge {
             .retain(|t| now_ns.saturating_sub(t.last_seen_ns) <= forget);
     }
 
-    /// Sets the goal written to every frame (world metres; NMEA carries no goal).
+    /// Sets the goal written to every frame (world metres; NMEA carries no goal) and
+    /// issues a new mission to it: the frames from now on carry the new number.
     pub fn set_goal(&mut self, x: f32, y: f32) {
         self.goal = (x, y);
+        self.mission = (
+            self.mission.0.wrapping_add(1),
+            self.mission.1.saturating_add(1),
+        );
+    }
+
+    /// The current mission: straight to the goal, stamped `now_ns`; what the bridge
+    /// process gives its vessel's autopilot.
+    pub fn mission(&self, now_ns: u64) -> Mission {
+        Mission {
+            stamp_ns: now_ns,
+            ..Mission::direct(
+                self.config.vessel_id,
+                self.mission.1,
+                self.mission.0,
+                self.goal.0,
+                self.goal.1,
+            )
+        }
     }
 
     /// The counters since construction.
@@ -393,6 +420,7 @@ impl NmeaBridge {
         frame.stamp_ns = now_ns;
         frame.goal_x = self.goal.0;
         frame.goal_y = self.goal.1;
+        frame.mission = self.mission.0;
         frame.radar = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
         frame.boundary = [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS];
         frame.scan = RadarScan::default();

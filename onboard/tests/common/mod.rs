@@ -5,11 +5,11 @@
 #![allow(dead_code)]
 #![allow(clippy::needless_range_loop)] // index loops mirror the formulas on purpose
 
-use portpilot_onboard::autopilot::AutopilotConfig;
+use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig, MissionOutcome};
 use portpilot_protocol::messages::{AisReport, OwnState, RadarPlot, RadarScan, SensorFrame, Track};
 use portpilot_protocol::policy::{Architecture, Policy, Provenance};
 use portpilot_protocol::{
-    ACTION_DIM, ActionSpec, BOUNDARY_DIRS, MAX_TRACKS, OBS_DIM, ObservationLayout,
+    ACTION_DIM, ActionSpec, BOUNDARY_DIRS, MAX_TRACKS, Mission, OBS_DIM, ObservationLayout,
     RADAR_MAX_RANGE_M, RADAR_SECTORS, TICK_PERIOD_NS,
 };
 
@@ -336,6 +336,28 @@ pub fn config() -> AutopilotConfig {
         vessel_id: 1,
         ..AutopilotConfig::default()
     }
+}
+
+/// Mission `number` for vessel 1 under issue `issue`, straight to the frames' goal.
+pub fn mission(number: u32, issue: u64) -> Mission {
+    Mission::direct(1, issue, number, 0.0, 400.0)
+}
+
+/// An autopilot on [`config`] that has accepted mission 0 (the frames' default), as the
+/// mission authority gives it before the first frame.
+pub fn pilot(p: &Policy) -> Autopilot {
+    pilot_with(p, config())
+}
+
+/// As [`pilot`], on `cfg`.
+pub fn pilot_with(p: &Policy, cfg: AutopilotConfig) -> Autopilot {
+    let mut ap = Autopilot::from_policy(p, cfg).unwrap();
+    let m = Mission {
+        vessel_id: cfg.vessel_id,
+        ..mission(0, 1)
+    };
+    assert_eq!(ap.set_mission(&m), MissionOutcome::Started);
+    ap
 }
 
 fn set(p: &mut Policy, name: &str, f: impl Fn(&mut [f32])) {

@@ -1,11 +1,15 @@
 #!/usr/bin/env python3
 """A second, independent zenoh implementation (PyPI `eclipse-zenoh`) as the sensor
-source of a `portpilot-onboard run` process: connects to ENDPOINT in peer mode with
-multicast scouting off, publishes the SensorFrames of FRAMES_FILE (concatenated wire
-messages of FRAME_LEN bytes) on portpilot/VESSEL/sensors at 10 Hz, collects what
-arrives on portpilot/VESSEL/cmd, and prints {"sent", "commands": [hex...]} as JSON.
+source and mission authority of a `portpilot-onboard run` process: connects to
+ENDPOINT in peer mode with multicast scouting off, publishes the SensorFrames of
+FRAMES_FILE (concatenated wire messages of FRAME_LEN bytes) on portpilot/VESSEL/sensors
+at 10 Hz, each after the Mission of MISSION_FILE (one wire message) on
+portpilot/VESSEL/mission (re-sent: the autopilot takes a repeat as the same orders),
+collects what arrives on portpilot/VESSEL/cmd, and prints {"sent", "commands": [hex...]}
+as JSON.
 
-Usage: zenoh_peer.py ENDPOINT VESSEL FRAMES_FILE FRAME_LEN   (pip install eclipse-zenoh)
+Usage: zenoh_peer.py ENDPOINT VESSEL FRAMES_FILE FRAME_LEN MISSION_FILE
+(pip install eclipse-zenoh)
 """
 
 import json
@@ -18,6 +22,7 @@ import zenoh
 
 def main():
     endpoint, vessel, path, frame_len = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+    mission = open(sys.argv[5], "rb").read()
     data = open(path, "rb").read()
     frames = [data[i:i + frame_len] for i in range(0, len(data), frame_len)]
     conf = zenoh.Config()
@@ -34,6 +39,7 @@ def main():
 
     sub = session.declare_subscriber(f"portpilot/{vessel}/cmd", on_cmd)
     pub = session.declare_publisher(f"portpilot/{vessel}/sensors")
+    orders = session.declare_publisher(f"portpilot/{vessel}/mission")
     sent = 0
     deadline = time.time() + 30
     # Publish until every frame has been answered (the first may precede the route).
@@ -43,6 +49,7 @@ def main():
         if answered >= len(frames):
             break
         k = answered
+        orders.put(mission)
         pub.put(frames[k])
         sent += 1
         time.sleep(0.1)
@@ -51,6 +58,7 @@ def main():
         out = {"sent": sent, "commands": [g.hex() for g in got]}
     sub.undeclare()
     pub.undeclare()
+    orders.undeclare()
     session.close()
     print(json.dumps(out))
 

@@ -4,13 +4,15 @@
 //! tracker, observation, LSTM step, shield), from the closed-loop transit of [`crate::scene`] or
 //! from a file of recorded frames. Only the `tick` call is timed and only it runs with
 //! the allocation counter on; a deliberate allocation at the end proves the counter
-//! live.
+//! live. The bench is each autopilot's mission authority too: before a frame of a
+//! mission the autopilot has not been given, it hands over that mission (untimed), as
+//! a simulator would at an episode start.
 
 use std::time::Instant;
 
 use anyhow::Context;
 use portpilot_onboard::autopilot::FrameInput;
-use portpilot_protocol::{Command, Mode, SensorFrame, WireMessage};
+use portpilot_protocol::{Command, Mission, Mode, SensorFrame, WireMessage};
 
 use crate::alloc::{allocations, count_on_this_thread};
 use crate::scene::Scene;
@@ -76,6 +78,13 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     for k in 0..warmup + args.ticks {
         let (ap, src, last) = &mut fleet[k % args.autopilots];
         src.next(last, &mut buf)?;
+        if let Ok(f) = SensorFrame::decode(&buf)
+            && ap.mission().is_none_or(|m| m.mission != f.mission)
+        {
+            let issue = ap.mission().map_or(1, |m| m.issue + 1);
+            let m = Mission::direct(f.vessel_id, issue, f.mission, f.goal_x, f.goal_y);
+            ap.set_mission(&m);
+        }
         for line in evict.chunks_exact_mut(64) {
             line[0] = line[0].wrapping_add(1);
         }

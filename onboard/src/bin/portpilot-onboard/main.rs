@@ -1,7 +1,9 @@
 //! `portpilot-onboard`: the deployable autopilot process.
 //!
-//! * `run`: joins the vessel's zenoh network, takes the latest `SensorFrame` on
-//!   `portpilot/<vessel>/sensors`, ticks the autopilot on its own thread and publishes
+//! * `run`: joins the vessel's zenoh network, takes its orders (`Mission`) on
+//!   `portpilot/<vessel>/mission` (asking for the active one at start), takes the latest
+//!   `SensorFrame` on `portpilot/<vessel>/sensors`, ticks the autopilot on its own
+//!   thread and publishes
 //!   `Command` and `Status`; declares the liveliness token `portpilot/<vessel>/alive`;
 //!   stops cleanly on SIGINT/SIGTERM and prints its final status as one JSON line.
 //! * `echo`: answers every frame at once, without the autopilot (the bare-link

@@ -26,6 +26,13 @@
 //! the first frame; `--watchdog-ms 0` turns it off for lockstep runs, where a vessel
 //! must not advance its own clock while the simulator waits). The autopilot's tick
 //! allocates nothing on either schedule; only zenoh's own receive and publish code does.
+//!
+//! Missions come on the vessel's mission key, from the mission authority's puts and,
+//! once at start, as the answer to a query on that key (so an autopilot that starts
+//! after its mission was issued asks for it). On the frame schedule a mission is judged
+//! in zenoh's callback, in arrival order with the frames of the same link; on the
+//! deadline schedule the callback queues it (a few fixed-size slots) and the tick thread
+//! judges every queued mission, in order, before the tick's frame.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
@@ -39,7 +46,7 @@ use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, FrameInput};
 use portpilot_onboard::stop::Stop;
 use portpilot_protocol::keys::{self, Topic};
-use portpilot_protocol::{Command, SensorFrame, Status, WireMessage};
+use portpilot_protocol::{Command, Mission, SensorFrame, Status, WireMessage};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
@@ -111,6 +118,69 @@ impl Inbox {
         s.fresh = false;
         out[..s.len].copy_from_slice(&s.buf[..s.len]);
         Some(s.len)
+    }
+}
+
+/// Mission inbox slot size: one byte more than a mission, for the reason of [`RX_CAP`].
+const MISSION_CAP: usize = Mission::WIRE_LEN + 1;
+
+/// Missions queued between two ticks of the deadline schedule: more than a mission
+/// authority sends in one tick period (a put, and the answer to the start-up query).
+const MISSION_SLOTS: usize = 4;
+
+struct MissionSlots {
+    buf: [[u8; MISSION_CAP]; MISSION_SLOTS],
+    len: [usize; MISSION_SLOTS],
+    /// Index of the oldest queued mission.
+    head: usize,
+    queued: usize,
+}
+
+/// Missions received since the last tick (deadline schedule), oldest first. A full
+/// queue drops its oldest entry: the newer orders supersede it.
+pub struct MissionInbox {
+    slots: Mutex<MissionSlots>,
+    dropped: AtomicU64,
+}
+
+impl MissionInbox {
+    fn new() -> Self {
+        Self {
+            slots: Mutex::new(MissionSlots {
+                buf: [[0; MISSION_CAP]; MISSION_SLOTS],
+                len: [0; MISSION_SLOTS],
+                head: 0,
+                queued: 0,
+            }),
+            dropped: AtomicU64::new(0),
+        }
+    }
+
+    /// Queues a message (zenoh's thread).
+    fn put(&self, bytes: &[u8]) {
+        let n = bytes.len().min(MISSION_CAP);
+        let mut s = self.slots.lock().unwrap_or_else(PoisonError::into_inner);
+        if s.queued == MISSION_SLOTS {
+            s.head = (s.head + 1) % MISSION_SLOTS;
+            s.queued -= 1;
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+        let i = (s.head + s.queued) % MISSION_SLOTS;
+        s.buf[i][..n].copy_from_slice(&bytes[..n]);
+        s.len[i] = n;
+        s.queued += 1;
+    }
+
+    /// Hands every queued message to `ap`, oldest first (the tick thread).
+    fn drain_into(&self, ap: &mut Autopilot) {
+        let mut s = self.slots.lock().unwrap_or_else(PoisonError::into_inner);
+        while s.queued > 0 {
+            let i = s.head;
+            let n = s.len[i];
+            ap.mission_bytes(&s.buf[i][..n]);
+            s.head = (s.head + 1) % MISSION_SLOTS;
+            s.queued -= 1;
+        }
     }
 }
 
@@ -202,6 +272,7 @@ impl Outbox {
 struct TickLoop {
     ap: Autopilot,
     inbox: Arc<Inbox>,
+    missions: Arc<MissionInbox>,
     out: Outbox,
     stop: Stop,
     period: Duration,
@@ -269,6 +340,7 @@ impl TickLoop {
                 continue;
             }
             let start = Instant::now();
+            self.missions.drain_into(&mut self.ap);
             let n = self.inbox.take(&mut self.rx);
             let now_ns = (start - t0).as_nanos() as u64;
             let input = match n {
@@ -314,6 +386,11 @@ impl FrameDriver {
         let _ = self.tl.done();
     }
 
+    /// Judges a mission message (zenoh's callback: in order with the link's frames).
+    fn on_mission(&mut self, bytes: &[u8]) {
+        self.tl.ap.mission_bytes(bytes);
+    }
+
     /// Ticks with nothing if the watchdog has expired; how long until it next may.
     fn on_watchdog(&mut self, watchdog: Option<Duration>) -> Duration {
         let since = self.last_tick.elapsed();
@@ -340,6 +417,36 @@ fn alive(session: &zenoh::Session, v: u32) -> anyhow::Result<zenoh::liveliness::
         .declare_token(keys::key(v, Topic::Alive))
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot declare the liveliness token: {e}"))
+}
+
+/// Subscribes `handle` to vessel `v`'s mission key, then asks the mission authority
+/// for the active mission (its answer goes to `handle` too; no answer if it has none or
+/// is not up yet: its next put will come).
+fn subscribe_missions<F>(
+    session: &zenoh::Session,
+    v: u32,
+    handle: F,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>>
+where
+    F: Fn(&[u8]) + Send + Sync + Clone + 'static,
+{
+    let key = keys::key(v, Topic::Mission);
+    let h = handle.clone();
+    let sub = session
+        .declare_subscriber(&key)
+        .callback(move |sample| h(&sample.payload().to_bytes()))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot subscribe to the missions: {e}"))?;
+    session
+        .get(&key)
+        .callback(move |reply| {
+            if let Ok(sample) = reply.result() {
+                handle(&sample.payload().to_bytes());
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot ask for the active mission: {e}"))?;
+    Ok(sub)
 }
 
 fn lock(d: &Mutex<FrameDriver>) -> std::sync::MutexGuard<'_, FrameDriver> {
@@ -399,9 +506,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         Some(ms) => Some(Duration::from_millis(ms)),
     };
     let inbox = Arc::new(Inbox::new());
+    let missions = Arc::new(MissionInbox::new());
     let tick_loop = |sink| TickLoop {
         ap,
         inbox: Arc::clone(&inbox),
+        missions: Arc::clone(&missions),
         out: Outbox {
             sink,
             dropped: 0,
@@ -428,6 +537,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     // token, last, tells the simulator this vessel is ready.
     let (sub, token, report, received) = match schedule {
         Schedule::Deadline => {
+            let sink = Arc::clone(&missions);
+            let on_mission = move |bytes: &[u8]| sink.put(bytes);
+            let mission_sub = subscribe_missions(&session, v, on_mission)?;
             let sink = Arc::clone(&inbox);
             let sub = session
                 .declare_subscriber(keys::key(v, Topic::Sensors))
@@ -441,6 +553,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 .spawn(move || io_loop(rx, cmd_pub, status_pub))
                 .context("cannot start the I/O thread")?;
             let mut tl = tick_loop(Sink::Queue(tx));
+            let _keep = mission_sub;
             let ticker = thread::Builder::new()
                 .name("tick".into())
                 .spawn(move || {
@@ -469,6 +582,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 received: 0,
             }));
             let d = Arc::clone(&driver);
+            let mission_sub =
+                subscribe_missions(&session, v, move |bytes: &[u8]| lock(&d).on_mission(bytes))?;
+            let d = Arc::clone(&driver);
             let sub = session
                 .declare_subscriber(keys::key(v, Topic::Sensors))
                 .callback(move |sample| lock(&d).on_frame(&sample.payload().to_bytes()))
@@ -488,6 +604,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 };
                 stop.sleep(next);
             }
+            drop(mission_sub);
             let g = lock(&driver);
             (sub, token, g.tl.report(), g.received)
         }
@@ -517,6 +634,10 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         "policy_non_finite": s.policy_non_finite,
         "shield_overrides": s.shield_overrides,
         "failsafe_ticks": s.failsafe_ticks,
+        "missions_accepted": s.missions_accepted,
+        "missions_refused": s.missions_refused,
+        "missions_dropped": missions.dropped.load(Ordering::Relaxed),
+        "frames_foreign_mission": s.frames_foreign_mission,
         "outgoing_dropped": report.dropped_out,
         "encode_errors": report.encode_errors,
         "publish_errors": report.publish_errors,

@@ -1,8 +1,11 @@
-//! Fuzz target: the wire decoder of every message kind, and the autopilot's tick on the
-//! bytes. Nothing may panic; an accepted message re-encodes to exactly its bytes, and
-//! every command the tick gives is itself a valid message. Each input is also tried with
-//! its trailer recomputed (a valid CRC), so the search reaches the header and field
-//! checks behind the checksum instead of stopping at it.
+//! Fuzz target: the wire decoder of every message kind, and the autopilot's mission
+//! handler and tick on the bytes. Nothing may panic; an accepted message re-encodes to
+//! exactly its bytes, and every command the tick gives is itself a valid message. Each
+//! input is also tried with its trailer recomputed (a valid CRC), so the search reaches
+//! the header and field checks behind the checksum instead of stopping at it. Every
+//! input is offered to the autopilot as a mission; a frame's own mission is also given
+//! (as its mission authority would), so frames reach the policy and not only the
+//! foreign-mission drop.
 #![no_main]
 
 use std::cell::RefCell;
@@ -11,7 +14,7 @@ use libfuzzer_sys::fuzz_target;
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig, FrameInput};
 use portpilot_protocol::crc32c::crc32c;
 use portpilot_protocol::wire::{self, TRAILER_LEN, WireMessage};
-use portpilot_protocol::{Command, SensorFrame, Status, TICK_PERIOD_NS};
+use portpilot_protocol::{Command, Mission, SensorFrame, Status, TICK_PERIOD_NS};
 
 const POLICY: &[u8] = include_bytes!("../../policies/default.safetensors");
 
@@ -55,9 +58,15 @@ fn check(data: &[u8]) {
     round_trip::<SensorFrame>(data);
     round_trip::<Command>(data);
     round_trip::<Status>(data);
+    round_trip::<Mission>(data);
     AP.with(|cell| {
         let (ap, tick) = &mut *cell.borrow_mut();
         *tick += 1;
+        let _ = ap.mission_bytes(data);
+        if let Ok(f) = SensorFrame::decode(data) {
+            let issue = ap.mission().map_or(1, |m| m.issue.saturating_add(1));
+            let _ = ap.set_mission(&Mission::direct(f.vessel_id, issue, f.mission, 0.0, 0.0));
+        }
         let now = tick.saturating_mul(TICK_PERIOD_NS);
         let cmd = ap.tick(now, FrameInput::Bytes(data));
         assert!(cmd.validate().is_ok(), "{cmd:?}");

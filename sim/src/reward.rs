@@ -16,6 +16,24 @@
 //!   - overtaking / overtaken: `-w_reg * iota * (1 + ahead)`, `ahead = 1` when the other
 //!     vessel is ahead of the own beam (longitudinal clearance, Rule 13);
 //!   - parallel: `-w_reg * iota` (lateral spacing).
+//!
+//!   and, from the onset of risk of collision (the classifier's CPA/TCPA gate, which
+//!   fires at 100-200 m, long before the domain is entered, when the passing side is
+//!   decided), a signed early term for every vessel still approaching (TCPA > 0), with
+//!   `rho = clamp(r / r_max, -1, 1)` the own yaw rate as a fraction of the turn-rate
+//!   scale (positive to port):
+//!   - head-on and crossing give-way: `-w_action * rho`, a reward for altering to
+//!     starboard and a penalty for altering to port while the risk lasts (Rules 14, 15,
+//!     16: "alter her course to starboard", "take early and substantial action"); the
+//!     term ends when the alteration has removed the risk, so it never pays for circling;
+//!   - crossing give-way: `-w_cross_ahead` per tick while the predicted closest approach
+//!     puts the own ship ahead of the other vessel's bow (Rule 15: "avoid crossing ahead
+//!     of the other vessel");
+//!   - crossing stand-on and being overtaken: `-w_stand_on * |rho|` while the closest
+//!     approach is not yet in extremis (Rule 17(a)(i): "keep her course and speed"); once
+//!     the predicted DCPA is below [`STAND_ON_RELEASE_DCPA_M`] with at most
+//!     [`STAND_ON_RELEASE_TCPA_S`] to go, the give-way vessel has plainly not acted and
+//!     the own ship is free to (Rule 17(a)(ii), (b)): no term.
 //! * `r_prox = -lambda_prox * (1 - d / d_min)` for the nearest vessel at `d < d_min`.
 //! * `r_risk = -lambda_risk * clamp(1 - m_v, 0, 1) - lambda_risk_land * clamp(1 - m_l, 0,
 //!   1)`, `m_v`, `m_l` the onboard safety shield's vessel and land margins of the command
@@ -75,6 +93,16 @@ pub struct RewardConfig {
     /// `lambda_risk_land`, the same for the shield's land margin `m_l` (clearance from
     /// radar returns and boundary in units of its land margin). Default 0 (off).
     pub lambda_risk_land: f64,
+    /// `w_action`, weight of the early signed alteration term in head-on and give-way
+    /// crossing encounters (per tick, times the yaw-rate fraction). Default 0.01: a
+    /// starboard alteration at the full turn-rate scale held over the ~20 ticks it takes
+    /// earns 0.2, a fifth of the goal reward.
+    pub w_action: f64,
+    /// `w_cross_ahead`, penalty per tick of a give-way crossing in which the predicted
+    /// closest approach has the own ship ahead of the other's bow. Default 0.005.
+    pub w_cross_ahead: f64,
+    /// `w_stand_on`, weight of the stand-on term (per tick, times `|rho|`). Default 0.005.
+    pub w_stand_on: f64,
     /// Terminal reward for reaching the goal. Default +1.
     pub success: f64,
     /// Terminal reward for a collision or leaving navigable water. Default -1.
@@ -94,6 +122,9 @@ impl Default for RewardConfig {
             d_min: 10.0,
             lambda_risk: 0.0,
             lambda_risk_land: 0.0,
+            w_action: 0.01,
+            w_cross_ahead: 0.005,
+            w_stand_on: 0.005,
             success: 1.0,
             collision: -1.0,
             timeout: -0.6,
@@ -124,6 +155,63 @@ impl RewardTerms {
             RewardVariant::ColregsOnly => self.reg + self.prox + self.terminal,
             RewardVariant::DistanceOnly => self.yaw + self.dist + self.terminal,
         }
+    }
+}
+
+/// Predicted DCPA below which a stand-on vessel is free to act, m (the ship domain's fore
+/// radius plus a hull: the give-way vessel's inaction will bring it into the domain).
+pub const STAND_ON_RELEASE_DCPA_M: f64 = 30.0;
+/// Time to the closest approach within which a stand-on vessel is free to act, s.
+pub const STAND_ON_RELEASE_TCPA_S: f64 = 30.0;
+/// Yaw rate of `rho = 1` in the early terms, rad/s (the scale of the stand-on factor of
+/// the domain term).
+pub const TURN_RATE_SCALE: f64 = 0.35;
+
+/// The role the own ship holds in an encounter, as the early regulation term sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// Head-on: both alter to starboard.
+    HeadOn,
+    /// Crossing with the other on the own starboard side: keep out of the way.
+    GiveWayCrossing,
+    /// Crossing stand-on, or being overtaken: keep course and speed.
+    StandOn,
+    /// Any other (overtaking, parallel): no early term.
+    Other,
+}
+
+/// The early signed regulation term for one vessel still approaching (TCPA > 0): `role`
+/// of the own ship, own yaw rate `r` (rad/s, positive to port), whether the predicted
+/// closest approach has the own ship ahead of the other's bow, and the predicted DCPA and
+/// TCPA (see the module docs).
+pub fn early_regulation(
+    cfg: &RewardConfig,
+    role: Role,
+    r: f64,
+    crossing_ahead: bool,
+    dcpa_m: f64,
+    tcpa_s: f64,
+) -> f64 {
+    let rho = (r / TURN_RATE_SCALE).clamp(-1.0, 1.0);
+    match role {
+        Role::HeadOn => -cfg.w_action * rho,
+        Role::GiveWayCrossing => {
+            -cfg.w_action * rho
+                - if crossing_ahead {
+                    cfg.w_cross_ahead
+                } else {
+                    0.0
+                }
+        }
+        Role::StandOn => {
+            let released = dcpa_m < STAND_ON_RELEASE_DCPA_M && tcpa_s <= STAND_ON_RELEASE_TCPA_S;
+            if released {
+                0.0
+            } else {
+                -cfg.w_stand_on * rho.abs()
+            }
+        }
+        Role::Other => 0.0,
     }
 }
 
@@ -170,5 +258,36 @@ mod tests {
         assert!((t.total(RewardVariant::Composite) - 0.6).abs() < 1e-12);
         assert!((t.total(RewardVariant::ColregsOnly) - 0.3).abs() < 1e-12);
         assert!((t.total(RewardVariant::DistanceOnly) - 1.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn early_terms_reward_starboard_give_way_and_standing_on_until_released() {
+        let c = RewardConfig::default();
+        let stbd = -0.35;
+        // Head-on: a starboard alteration is rewarded, a port one penalised, equally.
+        let h = early_regulation(&c, Role::HeadOn, stbd, false, 10.0, 40.0);
+        assert!((h - 0.01).abs() < 1e-12);
+        assert!((early_regulation(&c, Role::HeadOn, 0.35, false, 10.0, 40.0) + h).abs() < 1e-12);
+        // The yaw fraction saturates at the scale.
+        assert!((early_regulation(&c, Role::HeadOn, -2.0, false, 10.0, 40.0) - h).abs() < 1e-12);
+        // Give-way: crossing ahead costs on top, whatever the turn.
+        let g = early_regulation(&c, Role::GiveWayCrossing, 0.0, true, 10.0, 40.0);
+        assert!((g + 0.005).abs() < 1e-12);
+        let g2 = early_regulation(&c, Role::GiveWayCrossing, stbd, false, 10.0, 40.0);
+        assert!((g2 - 0.01).abs() < 1e-12);
+        // Stand-on: any turn costs while the pass is not in extremis...
+        let s = early_regulation(&c, Role::StandOn, stbd, false, 60.0, 20.0);
+        assert!((s + 0.005).abs() < 1e-12);
+        assert_eq!(
+            early_regulation(&c, Role::StandOn, 0.0, false, 10.0, 60.0),
+            0.0
+        );
+        assert!(early_regulation(&c, Role::StandOn, 0.2, false, 10.0, 60.0) < 0.0);
+        // ... and is free once the give-way vessel's inaction brings it close and soon.
+        assert_eq!(
+            early_regulation(&c, Role::StandOn, stbd, false, 10.0, 20.0),
+            0.0
+        );
+        assert_eq!(early_regulation(&c, Role::Other, stbd, true, 0.0, 1.0), 0.0);
     }
 }

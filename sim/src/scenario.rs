@@ -495,6 +495,46 @@ impl std::error::Error for ScenarioError {
     }
 }
 
+/// The multi-vessel suite, built in: open-water encounters in the outer harbour of Los
+/// Angeles with two and three simultaneously conflicting targets, each from a different
+/// sector (ahead, the starboard bow or beam, the port beam, astern), as `(name, TOML)`.
+/// The files are `sim/scenarios/multi/*.toml`.
+pub const MULTI_VESSEL_SUITE: [(&str, &str); 6] = [
+    (
+        "mv2-head-on-and-starboard-crosser",
+        include_str!("../scenarios/multi/mv2_head_on_and_starboard_crosser.toml"),
+    ),
+    (
+        "mv2-starboard-and-port-crossers",
+        include_str!("../scenarios/multi/mv2_starboard_and_port_crossers.toml"),
+    ),
+    (
+        "mv2-head-on-and-overtaken",
+        include_str!("../scenarios/multi/mv2_head_on_and_overtaken.toml"),
+    ),
+    (
+        "mv3-head-on-and-both-crossers",
+        include_str!("../scenarios/multi/mv3_head_on_and_both_crossers.toml"),
+    ),
+    (
+        "mv3-starboard-bow-beam-and-port",
+        include_str!("../scenarios/multi/mv3_starboard_bow_beam_and_port.toml"),
+    ),
+    (
+        "mv3-overtaking-starboard-and-astern",
+        include_str!("../scenarios/multi/mv3_overtaking_starboard_and_astern.toml"),
+    ),
+];
+
+/// The built-in scenario `name` of [`MULTI_VESSEL_SUITE`], parsed and validated; `None`
+/// for any other name.
+pub fn builtin(name: &str) -> Option<Result<Scenario, ScenarioError>> {
+    MULTI_VESSEL_SUITE
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, src)| from_toml_str(src))
+}
+
 /// Reads and validates a scenario file. A read failure names the path.
 pub fn from_file(path: &Path) -> Result<Scenario, ScenarioError> {
     let src = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {

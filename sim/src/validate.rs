@@ -183,6 +183,9 @@ impl RewardConfig {
         real("d_min", self.d_min, Interval::above(0.0, 1000.0))?;
         real("lambda_risk", self.lambda_risk, w)?;
         real("lambda_risk_land", self.lambda_risk_land, w)?;
+        real("w_action", self.w_action, w)?;
+        real("w_cross_ahead", self.w_cross_ahead, w)?;
+        real("w_stand_on", self.w_stand_on, w)?;
         real("success", self.success, w)?;
         let penalty = Interval::closed(-MAX_REWARD_WEIGHT, 0.0);
         real("collision", self.collision, penalty)?;

@@ -9,7 +9,7 @@
 use crate::disturbance::{Disturbance, DisturbanceConfig};
 use crate::map::{CollisionKind, Map};
 use crate::metrics::{EncounterRecord, UsvEpisode};
-use crate::reward::{self, RewardConfig, RewardTerms};
+use crate::reward::{self, RewardConfig, RewardTerms, Role};
 use crate::scenario::Scenario;
 use crate::sensing::{Candidate, SenseCounters};
 use crate::sensors::{AisClass, AisTransponder, RadarState, SensorModel};
@@ -805,7 +805,7 @@ impl World {
             let terms = RewardTerms {
                 yaw: reward::heading(&cfg, u.state.psi, psi_d),
                 dist: reward::progress(&cfg, u.dist_norm, dist_norm),
-                reg: self.regulation_term(i),
+                reg: self.regulation_term(i) + self.early_regulation_term(i),
                 prox: reward::proximity(&cfg, nearest),
                 terminal: match outcome {
                     Outcome::Running => 0.0,
@@ -832,6 +832,45 @@ impl World {
                 }
             }
         }
+    }
+
+    /// The early signed part of `r_reg` of USV `i` (see the reward module): for every
+    /// vessel at risk of collision and still approaching, from the own course over
+    /// ground.
+    fn early_regulation_term(&self, i: usize) -> f64 {
+        let c = &self.cfg.reward;
+        if c.w_action == 0.0 && c.w_cross_ahead == 0.0 && c.w_stand_on == 0.0 {
+            return 0.0;
+        }
+        let (Some(u), Some(me)) = (self.usvs.get(i), self.hull(i)) else {
+            return 0.0;
+        };
+        let own = kinematics(&me);
+        let mut total = 0.0;
+        for v in (0..self.n_hulls()).filter(|&v| v != i) {
+            let Some(h) = self.hull(v) else { continue };
+            let other = kinematics(&h);
+            let role = match colreg::classify(&own, &other, &self.cfg.encounter) {
+                Encounter::HeadOn => Role::HeadOn,
+                Encounter::CrossingGiveWay => Role::GiveWayCrossing,
+                Encounter::CrossingStandOn | Encounter::OvertakenBy => Role::StandOn,
+                _ => continue,
+            };
+            let cpa = colreg::cpa_between(&own, &other);
+            if cpa.tcpa_s <= 0.0 {
+                continue;
+            }
+            // Own position relative to the other at the predicted closest approach, along
+            // the other's course: positive is ahead of its bow.
+            let t = f64::from(cpa.tcpa_s);
+            let (ex, ey) = (
+                me.x + me.vx * t - (h.x + h.vx * t),
+                me.y + me.vy * t - (h.y + h.vy * t),
+            );
+            let ahead = ex * h.course.cos() + ey * h.course.sin() > 0.0;
+            total += reward::early_regulation(c, role, u.state.r, ahead, f64::from(cpa.dcpa_m), t);
+        }
+        total
     }
 
     /// `r_reg` of USV `i` (see the reward module).

@@ -353,6 +353,62 @@ impl VoPilot {
         let mem = self.memory.get_mut(agent).unwrap_or(&mut scratch);
         decide(&self.params, &self.spec, frame, tracks, mem)
     }
+
+    /// The normalised action of every slot for its frame and tracks, written to
+    /// `actions [slots, ACTION_DIM]`; a slot whose `first` is set forgets its memory first.
+    /// The slots are split into `threads` contiguous parts decided on scoped threads; a
+    /// decision reads only its own frame and slot memory, so every split gives the same
+    /// actions.
+    pub fn act_split(
+        &mut self,
+        frames: &[SensorFrame],
+        tracks: &[[Track; MAX_TRACKS]],
+        first: &[bool],
+        actions: &mut [f32],
+        threads: usize,
+    ) {
+        let n = self.memory.len().min(frames.len()).min(tracks.len());
+        let part = n.div_ceil(threads.max(1)).max(1);
+        let (params, spec) = (&self.params, &self.spec);
+        let work = |mem: &mut [Memory],
+                    frames: &[SensorFrame],
+                    tracks: &[[Track; MAX_TRACKS]],
+                    first: &[bool],
+                    out: &mut [f32]| {
+            for (k, (m, out)) in mem
+                .iter_mut()
+                .zip(out.chunks_exact_mut(ACTION_DIM))
+                .enumerate()
+            {
+                if first.get(k).copied().unwrap_or(false) {
+                    *m = Memory::default();
+                }
+                let (Some(f), Some(t)) = (frames.get(k), tracks.get(k)) else {
+                    continue;
+                };
+                let d = decide(params, spec, f, t, m);
+                out.copy_from_slice(&spec.from_demands(d.yaw_rate, d.surge));
+            }
+        };
+        std::thread::scope(|sc| {
+            let mut parts = self
+                .memory
+                .get_mut(..n)
+                .unwrap_or_default()
+                .chunks_mut(part)
+                .zip(frames.chunks(part))
+                .zip(tracks.chunks(part))
+                .zip(first.chunks(part))
+                .zip(actions.chunks_mut(part * ACTION_DIM));
+            let own = parts.next();
+            for ((((m, f), t), fi), out) in parts {
+                sc.spawn(move || work(m, f, t, fi, out));
+            }
+            if let Some(((((m, f), t), fi), out)) = own {
+                work(m, f, t, fi, out);
+            }
+        });
+    }
 }
 
 impl Pilot for VoPilot {

@@ -115,6 +115,19 @@ pub struct TrainConfig {
     pub rehearse: Vec<String>,
     /// Updates between checkpoints.
     pub checkpoint_every: u64,
+    /// Weight of the imitation term `teacher_coef * 0.5 * |mean - a_teacher|^2` (mean over
+    /// the steps the teacher labelled) added to the PPO loss at the start of the run: the
+    /// velocity-obstacle controller (`classical::VoPilot`), run on the same sensor frames
+    /// and tracks as the learner, labels every step with the action it would take, and
+    /// the actor's mean is drawn towards it (a DAgger-style teacher: the labels are on the
+    /// learner's own states). It carries the COLREG manoeuvres (starboard alteration in
+    /// head-on, passing astern in a give-way crossing, standing on) that the sparse
+    /// outcome of a 600-tick episode cannot single out. 0 turns the teacher off (and its
+    /// labelling cost with it). Default 0 (the paper's method has no teacher).
+    pub teacher_coef: f32,
+    /// The imitation weight at the end of the run; the weight moves linearly with the
+    /// steps from `teacher_coef` to this. Default 0.
+    pub teacher_final: f32,
     /// Reward weights and variant.
     pub reward: RewardConfig,
 }
@@ -154,6 +167,8 @@ impl Default for TrainConfig {
             rehearsal: 0.5,
             rehearse: vec!["2b".to_string()],
             checkpoint_every: 10,
+            teacher_coef: 0.0,
+            teacher_final: 0.0,
             reward: RewardConfig::default(),
         }
     }
@@ -177,6 +192,18 @@ impl TrainConfig {
         let cfg: Self = toml::from_str(s).map_err(|e| ConfigError(format!("config: {e}")))?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// Whether the run trains with the imitation teacher.
+    pub fn has_teacher(&self) -> bool {
+        self.teacher_coef > 0.0 || self.teacher_final > 0.0
+    }
+
+    /// The imitation weight after `steps` agent steps: linear from `teacher_coef` to
+    /// `teacher_final` over `total_steps`.
+    pub fn teacher_weight(&self, steps: u64) -> f32 {
+        let f = (steps as f64 / self.total_steps.max(1) as f64).clamp(0.0, 1.0) as f32;
+        self.teacher_coef + (self.teacher_final - self.teacher_coef) * f
     }
 
     /// Checks every field against its accepted range (the message names the field, its
@@ -212,6 +239,16 @@ impl TrainConfig {
         real("clip", self.clip, Interval::above(0.0, 1.0))?;
         real("vf_coef", self.vf_coef, Interval::closed(0.0, 1000.0))?;
         real("ent_coef", self.ent_coef, Interval::closed(0.0, 1.0))?;
+        real(
+            "teacher_coef",
+            self.teacher_coef,
+            Interval::closed(0.0, 100.0),
+        )?;
+        real(
+            "teacher_final",
+            self.teacher_final,
+            Interval::closed(0.0, 100.0),
+        )?;
         real(
             "max_grad_norm",
             self.max_grad_norm,

@@ -49,6 +49,11 @@ pub struct Rollout {
     pub c0: Vec<f32>,
     /// `[N]` value of the observation after the last step (bootstrap).
     pub last_value: Vec<f32>,
+    /// `[T, N, A]` the teacher's action for the observation (see
+    /// [`LossConfig::imitation_coef`]).
+    pub teacher: Vec<f32>,
+    /// `[T, N]` the step carries a teacher label.
+    pub teacher_valid: Vec<bool>,
     /// `[T, N]` GAE advantages.
     pub adv: Vec<f32>,
     /// `[T, N]` returns (advantage + value).
@@ -75,6 +80,8 @@ impl Rollout {
             h0: vec![0.0; (t / l.max(1)) * n * h],
             c0: vec![0.0; (t / l.max(1)) * n * h],
             last_value: vec![0.0; n],
+            teacher: vec![0.0; tn * ACTION_DIM],
+            teacher_valid: vec![false; tn],
             adv: vec![0.0; tn],
             returns: vec![0.0; tn],
         }
@@ -135,6 +142,9 @@ pub struct LossConfig {
     pub ent_coef: f32,
     /// Normalise advantages per minibatch.
     pub norm_adv: bool,
+    /// Weight `beta` of the imitation term `beta * 0.5 * |mean - a_teacher|^2`, averaged
+    /// over the minibatch's valid steps that carry a teacher label. 0: off.
+    pub imitation_coef: f32,
 }
 
 /// Loss terms and diagnostics of a minibatch (means over its valid steps).
@@ -150,6 +160,8 @@ pub struct LossStats {
     pub approx_kl: f32,
     /// Fraction of steps whose ratio was clipped.
     pub clipfrac: f32,
+    /// Imitation term `0.5 * |mean - a_teacher|^2` per labelled step (before its weight).
+    pub imitation: f32,
     /// Valid steps in the minibatch.
     pub n: usize,
 }
@@ -162,6 +174,7 @@ impl LossStats {
         self.entropy += o.entropy;
         self.approx_kl += o.approx_kl;
         self.clipfrac += o.clipfrac;
+        self.imitation += o.imitation;
         self.n += o.n;
     }
 
@@ -172,6 +185,7 @@ impl LossStats {
         self.entropy /= k;
         self.approx_kl /= k;
         self.clipfrac /= k;
+        self.imitation /= k;
     }
 }
 
@@ -190,6 +204,10 @@ pub struct MinibatchData<'a> {
     pub values_old: &'a [f32],
     /// `[L, B]` valid mask.
     pub valid: &'a [bool],
+    /// `[L, B, A]` teacher actions (read only when [`LossConfig::imitation_coef`] > 0).
+    pub teacher: &'a [f32],
+    /// `[L, B]` the step carries a teacher label.
+    pub teacher_valid: &'a [bool],
 }
 
 /// The PPO loss of a minibatch given the network's outputs, and its gradients with
@@ -287,10 +305,51 @@ pub fn ppo_loss(
         st.v_loss += vl * inv_n;
         d_value[k] = cfg.vf_coef * dv * inv_n;
     }
+    if cfg.imitation_coef > 0.0 {
+        imitation(cfg.imitation_coef, mb, mean, a_dim, d_mean, &mut st);
+    }
     st.entropy = entropy;
     // - ent_coef * mean(entropy): entropy does not depend on the step.
     gaussian::entropy_backward(-cfg.ent_coef, d_log_std);
     st
+}
+
+/// Adds the imitation term's gradient `beta * (mean - a_teacher) / n_t` to `d_mean` over
+/// the `n_t` valid labelled steps, and its mean (unweighted) to `st.imitation`.
+fn imitation(
+    beta: f32,
+    mb: &MinibatchData<'_>,
+    mean: &[f32],
+    a_dim: usize,
+    d_mean: &mut [f32],
+    st: &mut LossStats,
+) {
+    let labelled = |k: usize| {
+        mb.valid.get(k).copied().unwrap_or(false)
+            && mb.teacher_valid.get(k).copied().unwrap_or(false)
+    };
+    let n_t = (0..mb.valid.len()).filter(|&k| labelled(k)).count();
+    if n_t == 0 {
+        return;
+    }
+    let inv = 1.0 / n_t as f32;
+    let mut loss = 0.0f32;
+    for k in (0..mb.valid.len()).filter(|&k| labelled(k)) {
+        let span = k * a_dim..(k + 1) * a_dim;
+        let (Some(m), Some(t), Some(d)) = (
+            mean.get(span.clone()),
+            mb.teacher.get(span.clone()),
+            d_mean.get_mut(span),
+        ) else {
+            continue;
+        };
+        for ((m, t), d) in m.iter().zip(t).zip(d) {
+            let e = m - t;
+            loss += 0.5 * e * e * inv;
+            *d += beta * e * inv;
+        }
+    }
+    st.imitation = loss;
 }
 
 /// Minibatch gathering buffers and the network runner of the update; allocated once.
@@ -309,6 +368,8 @@ pub struct Updater {
     returns: Vec<f32>,
     values: Vec<f32>,
     valid: Vec<bool>,
+    teacher: Vec<f32>,
+    teacher_valid: Vec<bool>,
     d_mean: Vec<f32>,
     d_value: Vec<f32>,
     d_log_std: Vec<f32>,
@@ -347,6 +408,8 @@ impl Updater {
             returns: vec![0.0; rows],
             values: vec![0.0; rows],
             valid: vec![false; rows],
+            teacher: vec![0.0; rows * d.a],
+            teacher_valid: vec![false; rows],
             d_mean: vec![0.0; rows * d.a],
             d_value: vec![0.0; rows],
             d_log_std: vec![0.0; d.a],
@@ -370,6 +433,9 @@ impl Updater {
                     .copy_from_slice(&r.obs[src * OBS_DIM..(src + 1) * OBS_DIM]);
                 self.actions[dst * ACTION_DIM..(dst + 1) * ACTION_DIM]
                     .copy_from_slice(&r.actions[src * ACTION_DIM..(src + 1) * ACTION_DIM]);
+                self.teacher[dst * ACTION_DIM..(dst + 1) * ACTION_DIM]
+                    .copy_from_slice(&r.teacher[src * ACTION_DIM..(src + 1) * ACTION_DIM]);
+                self.teacher_valid[dst] = r.teacher_valid[src];
                 self.first[dst] = r.first[src];
                 self.logp[dst] = r.logp[src];
                 self.adv[dst] = r.adv[src];
@@ -452,6 +518,8 @@ impl Updater {
                     returns: &self.returns[..rows],
                     values_old: &self.values[..rows],
                     valid: &self.valid[..rows],
+                    teacher: &self.teacher[..rows * ACTION_DIM],
+                    teacher_valid: &self.teacher_valid[..rows],
                 };
                 let log_std = params.tensor(crate::net::TensorId::ActorLogStd).to_vec();
                 let ls = ppo_loss(
@@ -475,7 +543,7 @@ impl Updater {
                     &self.d_log_std,
                     &mut self.grads,
                 );
-                let losses = [ls.pg_loss, ls.v_loss, ls.entropy];
+                let losses = [ls.pg_loss, ls.v_loss, ls.entropy, ls.imitation];
                 if losses.iter().any(|x| !x.is_finite()) {
                     stats.non_finite = Some("loss");
                     break;

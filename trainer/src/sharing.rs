@@ -264,6 +264,7 @@ mod tests {
             vf_coef: 0.5,
             ent_coef: 0.005,
             norm_adv: true,
+            imitation_coef: 0.0,
         };
         let before = ParamArena::init(&arch, 1);
         let run = |ids: Option<&[usize]>| {

@@ -16,6 +16,7 @@
 
 use crate::adam::{Adam, AdamConfig, AdamState};
 use crate::checkpoint::{self, Checkpoint, NetState, RunState};
+use crate::classical::{VoParams, VoPilot};
 use crate::config::{PolicySharing, TrainConfig};
 use crate::curriculum::Scheduler;
 use crate::eval::SALT_TRAIN;
@@ -46,6 +47,8 @@ pub struct TimeSplit {
     pub inference_s: f64,
     /// PPO updates (forward, backward, Adam).
     pub update_s: f64,
+    /// The imitation teacher's labelling (`TrainConfig::teacher_coef`).
+    pub teacher_s: f64,
     /// Everything else (checkpoints, logging).
     pub other_s: f64,
 }
@@ -372,6 +375,7 @@ impl Run {
             vf_coef: self.cfg.vf_coef,
             ent_coef: self.cfg.ent_coef,
             norm_adv: self.cfg.norm_adv,
+            imitation_coef: 0.0,
         };
         while self.state.steps < self.cfg.total_steps {
             if self
@@ -418,6 +422,10 @@ impl Run {
                     .map(|k| part.sequences(k, t / l))
                     .collect();
                 let step = PartitionedStep::new(d, part);
+                let teacher = self
+                    .cfg
+                    .has_teacher()
+                    .then(|| VoPilot::new(VoParams::default(), self.spec, n));
                 current = Some(StageBuffers {
                     stage: stage_name.clone(),
                     batch,
@@ -425,6 +433,7 @@ impl Run {
                     updater,
                     step,
                     sequences,
+                    teacher,
                 });
             }
             let Some(StageBuffers {
@@ -433,6 +442,7 @@ impl Run {
                 updater,
                 step: ws,
                 sequences,
+                teacher,
                 ..
             }) = current.as_mut()
             else {
@@ -451,12 +461,11 @@ impl Run {
                 .iter()
                 .map(|p| p.tensor(TensorId::ActorLogStd).to_vec())
                 .collect();
-            let (mut sim_s, mut inf_s) = (0.0f64, 0.0f64);
+            let (mut sim_s, mut inf_s, mut teach_s) = (0.0f64, 0.0f64, 0.0f64);
             let mut reward_sum = 0.0f64;
             let net_of: Vec<usize> = (0..n).map(|a| ws.partition().net_of(a)).collect();
             let memory = self.cfg.memory;
             for t in 0..r.t {
-                let ti = Instant::now();
                 if t % l == 0 {
                     let k = (t / l) * n * d.h;
                     r.h0[k..k + n * d.h].copy_from_slice(&h);
@@ -473,6 +482,19 @@ impl Run {
                     r.first[row..row + n].fill(true);
                 }
                 r.obs[row * OBS_DIM..(row + n) * OBS_DIM].copy_from_slice(&batch.obs);
+                if let Some(vo) = teacher.as_mut() {
+                    let tt = Instant::now();
+                    vo.act_split(
+                        &batch.frames,
+                        &batch.tracks,
+                        &batch.first,
+                        &mut r.teacher[row * ACTION_DIM..(row + n) * ACTION_DIM],
+                        self.cfg.threads,
+                    );
+                    r.teacher_valid[row..row + n].fill(true);
+                    teach_s += tt.elapsed().as_secs_f64();
+                }
+                let ti = Instant::now();
                 let (mean, value) = ws.step(&self.nets, &batch.obs, &mut h, &mut c);
                 for a in 0..n {
                     let log_std = &log_stds[net_of[a]];
@@ -534,7 +556,10 @@ impl Run {
                     adam,
                     r,
                     ids,
-                    &loss_cfg,
+                    &LossConfig {
+                        imitation_coef: self.cfg.teacher_weight(self.state.steps),
+                        ..loss_cfg
+                    },
                     self.cfg.epochs,
                     lr,
                     self.cfg.max_grad_norm,
@@ -547,6 +572,7 @@ impl Run {
             self.time.simulation_s += sim_s;
             self.time.inference_s += inf_s;
             self.time.update_s += upd_s;
+            self.time.teacher_s += teach_s;
             self.state.steps += valid_steps;
             self.state.updates += 1;
             sitting_updates += 1;
@@ -749,6 +775,8 @@ struct StageBuffers {
     step: PartitionedStep,
     /// Each network's rollout sequences (`Rollout` sequence ids).
     sequences: Vec<Vec<usize>>,
+    /// The imitation teacher over the batch's slots, when the run has one.
+    teacher: Option<VoPilot>,
 }
 
 /// Initialisation seed of network `k` (network 0, the shared one, takes the run seed).

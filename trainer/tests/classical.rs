@@ -164,3 +164,45 @@ fn head_on_scenario_is_passed_port_to_port() {
     assert_eq!(s.encounter_counts.get("head_on"), Some(&2), "{s:?}");
     assert_eq!(s.rule14_headon_starboard_rate, Some(1.0), "{s:?}");
 }
+
+#[test]
+fn split_labelling_equals_one_slot_at_a_time_whatever_the_split() {
+    // Five slots with different traffic over six ticks, slot 2 restarting at tick 3: the
+    // split labeller must give the per-slot decisions, memory and resets included, for
+    // every thread count.
+    let frames: Vec<SensorFrame> = (0..5)
+        .map(|k| SensorFrame {
+            goal_x: 40.0 * k as f32,
+            ..northbound()
+        })
+        .collect();
+    let tracks: Vec<[Track; MAX_TRACKS]> = (0..5)
+        .map(|k| {
+            let k = k as f32;
+            one(track(20.0 * (k - 2.0), 150.0 - 10.0 * k, -0.4 * k, -1.5))
+        })
+        .collect();
+    let spec = ActionSpec::default();
+    let mut reference = VoPilot::new(VoParams::default(), spec, 5);
+    let mut want = Vec::new();
+    for tick in 0..6 {
+        for a in 0..5 {
+            if tick == 3 && a == 2 {
+                reference.reset(a);
+            }
+            let d = reference.decide(a, &frames[a], &tracks[a]);
+            want.extend(spec.from_demands(d.yaw_rate, d.surge));
+        }
+    }
+    for threads in [1, 2, 3, 8] {
+        let mut vo = VoPilot::new(VoParams::default(), spec, 5);
+        let mut got = Vec::new();
+        for tick in 0..6 {
+            let first: Vec<bool> = (0..5).map(|a| tick == 3 && a == 2).collect();
+            let mut out = vec![f32::NAN; 5 * portpilot_protocol::ACTION_DIM];
+            vo.act_split(&frames, &tracks, &first, &mut out, threads);
+            got.extend(out);
+        }
+        assert_eq!(got, want, "{threads} threads");
+    }
+}

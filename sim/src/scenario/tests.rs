@@ -557,3 +557,58 @@ fn an_oversized_inline_map_is_refused_instead_of_aborting() {
         "{e}"
     );
 }
+
+#[test]
+fn multi_vessel_suite_holds_real_simultaneous_conflicts_from_different_sectors() {
+    use crate::scenario::{MULTI_VESSEL_SUITE, builtin};
+    // The files on disk are the built-in ones.
+    for (name, src) in MULTI_VESSEL_SUITE {
+        let file = scenarios_dir()
+            .join("multi")
+            .join(format!("{}.toml", name.replace('-', "_")));
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), src, "{name}");
+    }
+    assert!(builtin("no-such-scenario").is_none());
+    let (mut twos, mut threes) = (0, 0);
+    for (name, _) in MULTI_VESSEL_SUITE {
+        let s = builtin(name).unwrap().unwrap();
+        assert_eq!(s.usvs.len(), 1, "{name}");
+        let u = s.usvs[0];
+        // The USV's straight run at its 2 m/s cruise.
+        let course = (u.goal.1 - u.start.1).atan2(u.goal.0 - u.start.0);
+        let (ux, uy) = (2.0 * course.cos(), 2.0 * course.sin());
+        let mut bearings = Vec::new();
+        for (k, t) in s.targets.iter().enumerate() {
+            let (tx, ty) = (t.speed * t.course.cos(), t.speed * t.course.sin());
+            let (dx, dy) = (t.start.0 - u.start.0, t.start.1 - u.start.1);
+            let (rvx, rvy) = (tx - ux, ty - uy);
+            let tcpa = -(dx * rvx + dy * rvy) / (rvx * rvx + rvy * rvy);
+            let dcpa = (dx + rvx * tcpa).hypot(dy + rvy * tcpa);
+            assert!(dcpa < 10.0, "{name} target {k}: DCPA {dcpa:.1} m");
+            assert!(
+                (100.0..=150.0).contains(&tcpa),
+                "{name} target {k}: TCPA {tcpa:.0} s"
+            );
+            // Relative bearing (clockwise from the bow) a minute before the conflict.
+            let t60 = tcpa - 60.0;
+            let (px, py) = (dx + rvx * t60, dy + rvy * t60);
+            let b = (course - py.atan2(px)).rem_euclid(std::f64::consts::TAU);
+            bearings.push((b.to_degrees(), tcpa));
+        }
+        // Simultaneous: every closest approach within 30 s of the others; and each target
+        // from its own sector: relative bearings at least 30 deg apart.
+        for (i, a) in bearings.iter().enumerate() {
+            for b in bearings.iter().skip(i + 1) {
+                assert!((a.1 - b.1).abs() <= 30.0, "{name}: {bearings:?}");
+                let d = (a.0 - b.0).abs();
+                assert!(d.min(360.0 - d) >= 30.0, "{name}: {bearings:?}");
+            }
+        }
+        match s.targets.len() {
+            2 => twos += 1,
+            3 => threes += 1,
+            n => panic!("{name}: {n} targets"),
+        }
+    }
+    assert!(twos >= 3 && threes >= 3);
+}

@@ -254,6 +254,7 @@ impl PpoMlpConfig {
             vf_coef: self.vf_coef,
             ent_coef: self.ent_coef,
             norm_adv: self.norm_adv,
+            imitation_coef: 0.0,
         }
     }
 }
@@ -498,6 +499,8 @@ impl PpoMlp {
             returns: &self.mb_returns,
             values_old: &self.mb_values,
             valid: &self.mb_valid,
+            teacher: &[],
+            teacher_valid: &[],
         };
         let ls = ppo_loss(
             &self.cfg.loss(),

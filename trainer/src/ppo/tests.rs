@@ -107,6 +107,7 @@ fn cfg() -> LossConfig {
         vf_coef: 0.5,
         ent_coef: 0.01,
         norm_adv: false,
+        imitation_coef: 0.0,
     }
 }
 
@@ -132,6 +133,8 @@ fn loss_terms_against_hand_computed_values() {
         returns: &returns,
         values_old: &values_old,
         valid: &valid,
+        teacher: &[],
+        teacher_valid: &[],
     };
     let (mut dm, mut dv, mut dls) = ([0.0; 4], [0.0; 2], [0.0; 2]);
     let st = ppo_loss(
@@ -207,6 +210,8 @@ fn loss_gradients_match_finite_differences() {
         returns: &returns,
         values_old: &values_old,
         valid: &valid,
+        teacher: &[],
+        teacher_valid: &[],
     };
     let c = LossConfig {
         norm_adv: true,
@@ -254,4 +259,64 @@ fn loss_gradients_match_finite_differences() {
             dls[k]
         );
     }
+}
+
+#[test]
+fn imitation_term_and_its_gradient_only_on_labelled_valid_steps() {
+    // Three steps of a 2-d action: step 0 labelled, step 1 labelled but invalid, step 2
+    // valid but unlabelled. Only step 0 counts: loss 0.5 |m - t|^2, gradient beta (m - t).
+    let log_std = [0.0f32, 0.0];
+    let mean = [0.5f32, -0.2, 0.3, 0.3, -0.1, 0.9];
+    let actions = mean;
+    let lp = -2.0 * gaussian::LN_SQRT_2PI;
+    let logp_old = [lp; 3];
+    let zeros = [0.0f32; 3];
+    let teacher = [0.1f32, 0.4, -5.0, -5.0, 7.0, 7.0];
+    let mb = MinibatchData {
+        actions: &actions,
+        logp_old: &logp_old,
+        adv: &zeros,
+        returns: &zeros,
+        values_old: &zeros,
+        valid: &[true, false, true],
+        teacher: &teacher,
+        teacher_valid: &[true, true, false],
+    };
+    let c = LossConfig {
+        imitation_coef: 2.0,
+        ent_coef: 0.0,
+        ..cfg()
+    };
+    let (mut dm, mut dv, mut dls) = ([0.0; 6], [0.0; 3], [0.0; 2]);
+    let st = ppo_loss(&c, &mb, &mean, &zeros, &log_std, &mut dm, &mut dv, &mut dls);
+    let want = 0.5 * (0.4f32 * 0.4 + 0.6 * 0.6);
+    assert!(
+        (st.imitation - want).abs() < 1e-6,
+        "{} vs {want}",
+        st.imitation
+    );
+    // Zero advantages: the policy gradient is zero, so d_mean is the imitation's alone.
+    assert!(
+        (dm[0] - 2.0 * 0.4).abs() < 1e-6 && (dm[1] + 2.0 * 0.6).abs() < 1e-6,
+        "{dm:?}"
+    );
+    assert_eq!(&dm[2..], &[0.0; 4]);
+    // And it is the derivative of the weighted term: a finite difference agrees.
+    let h = 1e-3f32;
+    let mut p = mean;
+    p[1] += h;
+    let (mut a, mut b, mut d) = ([0.0; 6], [0.0; 3], [0.0; 2]);
+    let up = ppo_loss(&c, &mb, &p, &zeros, &log_std, &mut a, &mut b, &mut d);
+    let fd = 2.0 * (up.imitation - st.imitation) / h;
+    assert!((fd - dm[1]).abs() < 5e-3, "fd {fd} vs {}", dm[1]);
+    // Off: no term, no gradient.
+    let off = LossConfig {
+        imitation_coef: 0.0,
+        ..c
+    };
+    let st0 = ppo_loss(
+        &off, &mb, &mean, &zeros, &log_std, &mut dm, &mut dv, &mut dls,
+    );
+    assert_eq!(st0.imitation, 0.0);
+    assert_eq!(dm, [0.0; 6]);
 }

@@ -2,38 +2,139 @@
 //! per encounter, and their aggregation into the evaluation summary that
 //! `portpilot-trainer eval` and `portpilot-hil sil` both print.
 //!
-//! # Definitions
+//! Every metric is defined here; the world only feeds the records one tick at a time
+//! ([`track_encounters`]).
 //!
-//! An **encounter** between a USV and another vessel starts on the first tick the
-//! classifier (`portpilot_onboard::colreg::classify`, geometry gated by collision risk)
-//! returns a type other than `None`; its type is fixed then and the record follows the
-//! pair to the end of the USV's episode. Per record: the closest distance reached, the
-//! other vessel's side at that moment, the USV's position along the other's heading
-//! axis at that moment, the USV's largest course changes to starboard and port relative
-//! to its heading at the start, and its lowest speed relative to the start.
+//! # Motion over ground
 //!
-//! * **Rule 14 head-on starboard rate**: head-on encounters in which the USV altered
-//!   course to starboard by at least [`APPARENT_CHANGE_DEG`] and passed port to port
-//!   (the other vessel on the USV's port side at the closest point), without collision.
-//! * **Rule 13 overtaking clearance rate**: encounters in which the USV overtook, with the
-//!   closest distance at least [`OVERTAKING_CLEARANCE_M`].
-//! * **Rule 15 crossing give-way yield rate**: give-way crossings in which the USV passed
-//!   astern of the other vessel (behind its beam at the closest point) and made an apparent
-//!   manoeuvre (a starboard alteration of at least [`APPARENT_CHANGE_DEG`] or a speed
-//!   reduction to at most [`APPARENT_SLOWDOWN`] of its speed at the start), without collision.
+//! Encounters are judged as another vessel would see them by radar or AIS: from the
+//! USV's **course and speed over ground** (COG/SOG), the direction and length of its
+//! displacement over the latest tick divided by the tick ([`OwnMotion::over_tick`]; below
+//! [`COG_MIN_SPEED_MPS`] the course falls back to the heading). Under a cross-current or
+//! wave drift the heading can lie well off the track; the track is what the other vessel
+//! sees. Other vessels' COG/SOG is their velocity over ground.
+//!
+//! # Encounter records
+//!
+//! An **encounter** between a USV and another vessel starts (its **onset**) on the first
+//! tick the classifier (`portpilot_onboard::colreg::classify`: the geometry of the two
+//! COG/SOG pairs, gated by collision risk) returns a type other than `None`. The record
+//! keeps, as references, the USV's COG and SOG and the other vessel's COG and SOG at
+//! onset, and follows the pair to the end of the USV's episode. Per tick it folds in:
+//!
+//! * the closest centre distance, the other vessel's side (the USV's body frame) and the
+//!   USV's position along the other vessel's heading axis at that moment;
+//! * the USV's largest course changes to starboard and to port relative to its COG at
+//!   onset, and its lowest SOG relative to its SOG at onset;
+//! * the closest point of approach (CPA, `colreg::cpa`) predicted from the current
+//!   relative position and velocity over ground.
+//!
+//! The encounter is **past** from the first tick its predicted TCPA is negative (the
+//! range is opening), and stays past. Rule 8 and Rule 17 judge the USV's conduct only
+//! while the encounter is not past: turning back to the route after the other vessel is
+//! "finally past and clear" (Rule 8(d)) is not an avoidance manoeuvre.
+//!
+//! A manoeuvre of the USV is **apparent** (Rule 8(b): "large enough to be readily
+//! apparent to another vessel observing visually or by radar") when its course over
+//! ground has changed by at least [`APPARENT_CHANGE_DEG`] from the COG at onset, or its
+//! SOG has fallen to at most [`APPARENT_SLOWDOWN`] of the SOG at onset. The other
+//! vessel's manoeuvre is apparent by the same thresholds against its own COG/SOG at onset.
+//!
+//! **Re-typing.** While the USV has not made an apparent manoeuvre in the record, a
+//! change of the other vessel's COG of more than [`RETYPE_COURSE_DEG`] since onset
+//! re-runs the classifier; if it now returns a different type other than `None`, the
+//! record restarts with that type (a new onset, new references). The USV's own
+//! manoeuvres never re-type a record: its avoidance action changes the geometry by design.
+//!
+//! # Compliance metrics
+//!
+//! "Without collision" means the USV did not collide with that vessel (the world's swept
+//! hull check) and the closest centre distance stayed above two hull radii.
+//!
+//! * **Rule 14 head-on starboard rate** — Rule 14(a): "When two power-driven vessels are
+//!   meeting on reciprocal or nearly reciprocal courses so as to involve risk of collision
+//!   each shall alter her course to starboard so that each shall pass on the port side of
+//!   the other." Head-on encounters in which the USV altered course to starboard by at
+//!   least [`APPARENT_CHANGE_DEG`] and passed port to port (the other vessel on the USV's
+//!   port side at the closest point), without collision.
+//! * **Rule 13 overtaking clearance rate** — Rule 13(a): "any vessel overtaking any other
+//!   shall keep out of the way of the vessel being overtaken." Encounters in which the USV
+//!   overtook, with the closest distance at least [`OVERTAKING_CLEARANCE_M`].
+//! * **Rule 15 crossing give-way yield rate** — Rule 15: "the vessel which has the other
+//!   on her own starboard side shall keep out of the way and shall, if the circumstances
+//!   of the case admit, avoid crossing ahead of the other vessel", with Rule 16's "early
+//!   and substantial action". Give-way crossings in which the USV passed astern of the
+//!   other vessel (behind its beam at the closest point) and made an apparent manoeuvre
+//!   (a starboard alteration of at least [`APPARENT_CHANGE_DEG`] or a slowdown to at most
+//!   [`APPARENT_SLOWDOWN`]), without collision.
 //! * **Parallel safe distance rate**: parallel encounters with the closest distance at
 //!   least [`PARALLEL_SAFE_M`].
+//! * **Rule 17 stand-on rate** — Rule 17(a)(i): "Where one of two vessels is to keep out
+//!   of the way the other shall keep her course and speed." 17(a)(ii): "The latter vessel
+//!   may however take action to avoid collision by her manoeuvre alone, as soon as it
+//!   becomes apparent to her that the vessel required to keep out of the way is not
+//!   taking appropriate action in compliance with these Rules." 17(b): "When, from any
+//!   cause, the vessel required to keep her course and speed finds herself so close that
+//!   collision cannot be avoided by the action of the give-way vessel alone, she shall
+//!   take such action as will best aid to avoid collision." For `CrossingStandOn` and
+//!   `OvertakenBy` records. The **release point** is the first tick, before the encounter
+//!   is past, at which the give-way vessel has made no apparent manoeuvre since onset and
+//!   the predicted CPA is closer than [`RELEASE_DCPA_M`] within at most
+//!   [`RELEASE_TCPA_S`]: from then on the USV may act (17(a)(ii), 17(b)). A record is
+//!   compliant when the USV made no apparent manoeuvre before the release point (or
+//!   before the encounter was past, if it was never released), without collision.
+//!   **Excused**: if on the tick the USV's manoeuvre first becomes apparent, before the
+//!   release point, the USV holds an open give-way record (head-on, crossing give-way or
+//!   overtaking, updated this tick and not past) with another vessel, the stand-on
+//!   record is excused — the USV was obliged to act for that vessel — and is left out
+//!   of the denominator; the summary counts the excused records.
+//! * **Rule 8 early apparent action rate** — Rule 8(a): "Any action taken to avoid
+//!   collision shall be taken in accordance with the Rules of this Part and shall, if the
+//!   circumstances of the case admit, be positive, made in ample time and with due regard
+//!   to the observance of good seamanship." 8(b): "Any alteration of course and/or speed
+//!   to avoid collision shall, if the circumstances of the case admit, be large enough to
+//!   be readily apparent to another vessel observing visually or by radar; a succession
+//!   of small alterations of course and/or speed should be avoided." 8(d): "Action taken
+//!   to avoid collision with another vessel shall be such as to result in passing at a
+//!   safe distance. The effectiveness of the action shall be carefully checked until the
+//!   other vessel is finally past and clear." For the records in which the USV must act
+//!   (head-on, crossing give-way, overtaking). The **beginning** of the USV's manoeuvre
+//!   is the first tick, before the encounter is past, at which its COG has changed by
+//!   more than [`MANOEUVRE_ONSET_DEG`] from the COG at onset or its SOG has fallen below
+//!   [`MANOEUVRE_ONSET_SLOWDOWN`] of the SOG at onset; the record keeps its tick, range
+//!   and predicted TCPA. Compliant when the manoeuvre began with a TCPA of at least
+//!   [`RULE8_EARLY_TCPA_S`] ("ample time"), became apparent before the encounter was
+//!   past (8(b)), and the USV passed without collision (8(d)). No manoeuvre at all is
+//!   non-compliant, and so is an encounter whose onset already came too late to begin
+//!   one in ample time.
+//!
+//! # Fault in vessel collisions
+//!
+//! A vessel collision is the USV's fault unless its record with the vessel it hit is a
+//! stand-on type (`CrossingStandOn`, `OvertakenBy`) in which it kept its course and
+//! speed up to the collision or acted only after the release point (the Rule 17 test
+//! above, without the collision itself). Every other case — head-on, give-way,
+//! overtaking, parallel, no record with that vessel, or a collision with another USV —
+//! counts as at fault.
+//!
+//! # Episode and summary figures
+//!
 //! * **Minimum passing distance**: per USV-episode, the smallest centre distance to any
 //!   other vessel inside radar range; the summary reports the mean over USV-episodes that
 //!   met one.
+//! * **Success, collision, timeout rates**: fractions of USV-episodes.
 //!
-//! A rate with no encounters of its type is reported as `null` in JSON.
+//! Every rate is also given with its count `k`, sample size `n` and the 95 % Wilson
+//! score interval ([`Proportion`], [`wilson`], `z =` [`WILSON_Z`]) in
+//! [`Summary::proportions`]. A rate with no sample is `null` in JSON.
 
+use crate::traffic::wrap_pi;
 use crate::vessel::VesselState;
 use crate::world::{Outcome, Usv, WorldConfig};
-use portpilot_onboard::colreg::Encounter;
+use portpilot_onboard::colreg::{self, Encounter, EncounterParams, VesselKinematics};
 use portpilot_protocol::messages::RADAR_MAX_RANGE_M;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// Apparent course alteration, degrees (published thresholds 10..30 deg; COLREG Rule 8
 /// asks for an alteration "large enough to be readily apparent").
@@ -44,6 +145,79 @@ pub const APPARENT_SLOWDOWN: f64 = 0.7;
 pub const OVERTAKING_CLEARANCE_M: f64 = 10.0;
 /// Closest distance in a parallel encounter, m (the domain's port radius).
 pub const PARALLEL_SAFE_M: f64 = 8.0;
+/// Change of the other vessel's COG since onset, degrees, beyond which a record whose USV
+/// has not yet manoeuvred is re-classified: twice the apparent alteration, so that the
+/// classifier's own tolerances (head-on 15 deg course tolerance, 10 deg bow sector) are
+/// clearly exceeded and track noise never re-types a record.
+pub const RETYPE_COURSE_DEG: f64 = 30.0;
+/// Rule 17 release: predicted DCPA below this, m (the classifier's collision-risk DCPA).
+pub const RELEASE_DCPA_M: f64 = 30.0;
+/// Rule 17 release: predicted TCPA at most this, s. At 2 m/s each, 30 s is 60..120 m of
+/// closing: the give-way vessel's last moment for an ample-time manoeuvre has gone by
+/// (see [`RULE8_EARLY_TCPA_S`]) and it has not acted.
+pub const RELEASE_TCPA_S: f64 = 30.0;
+/// Course change over ground that marks the beginning of a manoeuvre, degrees: three
+/// times the COG scatter a straight-running USV shows in gusts and waves.
+pub const MANOEUVRE_ONSET_DEG: f64 = 5.0;
+/// SOG fraction of the onset SOG below which a slowdown has begun.
+pub const MANOEUVRE_ONSET_SLOWDOWN: f64 = 0.9;
+/// Rule 8 "ample time": the predicted TCPA when the USV's manoeuvre begins must be at
+/// least this, s. At the cruise speed of 2 m/s an apparent 15 deg alteration held for
+/// 20 s moves the USV `2 * sin(15 deg) * 20 = 10.4` m off its former track — more than
+/// the ship domain's 8 m port radius and the 10 m overtaking clearance — and, since a
+/// 15 deg turn takes under a second at 20 deg/s, leaves the other vessel some 19 s
+/// (dozens of radar scans and several AIS reports) to see it. It is a sixth of the
+/// classifier's 120 s risk horizon, so encounters detected at onset leave ample room.
+pub const RULE8_EARLY_TCPA_S: f64 = 20.0;
+/// Below this SOG, m/s, the course over ground falls back to the heading.
+pub const COG_MIN_SPEED_MPS: f64 = 0.05;
+/// Normal quantile of the two-sided 95 % interval.
+pub const WILSON_Z: f64 = 1.959964;
+
+/// The USV's motion over the latest tick, as the encounter records see it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OwnMotion {
+    /// Position east, m.
+    pub x: f64,
+    /// Position north, m.
+    pub y: f64,
+    /// Heading, rad (the body frame, for the side on which the other vessel passes).
+    pub heading: f64,
+    /// Course over ground, rad.
+    pub course: f64,
+    /// Speed over ground, m/s.
+    pub speed: f64,
+}
+
+impl OwnMotion {
+    /// The motion of `s` from the position `prev` one tick `dt` (s) earlier: COG and SOG
+    /// from the displacement, COG the heading below [`COG_MIN_SPEED_MPS`].
+    pub fn over_tick(prev: (f64, f64), s: &VesselState, dt: f64) -> Self {
+        let (dx, dy) = (s.x - prev.0, s.y - prev.1);
+        let speed = dx.hypot(dy) / dt.max(1e-9);
+        let course = if speed > COG_MIN_SPEED_MPS {
+            dy.atan2(dx)
+        } else {
+            s.psi
+        };
+        Self {
+            x: s.x,
+            y: s.y,
+            heading: s.psi,
+            course,
+            speed,
+        }
+    }
+
+    fn kinematics(&self) -> VesselKinematics {
+        VesselKinematics::new(
+            self.x as f32,
+            self.y as f32,
+            self.course as f32,
+            self.speed as f32,
+        )
+    }
+}
 
 /// The other vessel's state as an encounter record sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,23 +228,76 @@ pub struct OtherState {
     pub y: f64,
     /// Heading, rad.
     pub heading: f64,
-    /// Velocity east, m/s.
+    /// Velocity over ground east, m/s.
     pub vx: f64,
-    /// Velocity north, m/s.
+    /// Velocity over ground north, m/s.
     pub vy: f64,
+    /// Course over ground, rad.
+    pub course: f64,
+    /// Speed over ground, m/s.
+    pub speed: f64,
+}
+
+impl OtherState {
+    fn kinematics(&self) -> VesselKinematics {
+        VesselKinematics::new(
+            self.x as f32,
+            self.y as f32,
+            self.course as f32,
+            self.speed as f32,
+        )
+    }
+}
+
+/// The beginning of the USV's manoeuvre in a record (Rule 8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ManoeuvreStart {
+    /// Tick.
+    pub tick: u32,
+    /// Centre distance to the other vessel, m.
+    pub range_m: f64,
+    /// Predicted time to the closest point of approach, s.
+    pub tcpa_s: f64,
+}
+
+/// The USV's conduct as the stand-on vessel (Rule 17).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StandOn {
+    /// Kept course and speed up to the release point (or the end), without collision.
+    Compliant,
+    /// Manoeuvred before the release point, or collided.
+    NonCompliant,
+    /// Manoeuvred before the release point while giving way to another vessel.
+    Excused,
+}
+
+/// Whether the USV must keep out of the way (head-on, crossing give-way, overtaking).
+fn gives_way(kind: Encounter) -> bool {
+    kind.own_must_manoeuvre()
+}
+
+/// Whether the USV is the stand-on vessel (crossing stand-on, overtaken).
+fn stands_on(kind: Encounter) -> bool {
+    matches!(kind, Encounter::CrossingStandOn | Encounter::OvertakenBy)
 }
 
 /// One USV-vessel encounter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EncounterRecord {
-    /// Type, fixed at the start.
+    /// Type, fixed at the onset (see re-typing in the module docs).
     pub kind: Encounter,
-    /// Tick of the start.
+    /// Tick of the onset.
     pub start_tick: u32,
-    /// USV heading at the start, rad.
-    pub psi0: f64,
-    /// USV speed at the start, m/s.
+    /// Latest tick folded in.
+    pub last_tick: u32,
+    /// USV course over ground at the onset, rad.
+    pub cog0: f64,
+    /// USV speed over ground at the onset, m/s (at least 0.1).
     pub speed0: f64,
+    /// Other vessel's course over ground at the onset, rad.
+    pub other_cog0: f64,
+    /// Other vessel's speed over ground at the onset, m/s (at least 0.1).
+    pub other_speed0: f64,
     /// Closest centre distance so far, m.
     pub min_dist: f64,
     /// Other vessel's lateral body-frame coordinate (positive = USV's port side) at the
@@ -79,55 +306,166 @@ pub struct EncounterRecord {
     /// USV's coordinate along the other vessel's heading axis at the closest point, m
     /// (negative = astern of the other vessel).
     pub along_other_at_min: f64,
-    /// Largest course change to starboard so far, rad (>= 0).
+    /// Largest COG change to starboard so far, rad (>= 0).
     pub max_starboard: f64,
-    /// Largest course change to port so far, rad (>= 0).
+    /// Largest COG change to port so far, rad (>= 0).
     pub max_port: f64,
-    /// Lowest speed / start speed so far.
+    /// Lowest SOG / onset SOG so far.
     pub min_speed_ratio: f64,
+    /// The predicted TCPA has turned negative: the vessels are opening.
+    pub past: bool,
+    /// The other vessel has made an apparent manoeuvre since the onset.
+    pub other_manoeuvred: bool,
+    /// Tick of the Rule 17 release point (stand-on types only).
+    pub released_tick: Option<u32>,
+    /// Beginning of the USV's manoeuvre before the encounter was past.
+    pub manoeuvre: Option<ManoeuvreStart>,
+    /// First tick, before the encounter was past, at which the USV's manoeuvre was apparent.
+    pub apparent_tick: Option<u32>,
+    /// Stand-on types: the USV's manoeuvre became apparent before the release point.
+    pub acted_before_release: bool,
+    /// Stand-on types: that manoeuvre came while the USV was giving way to another vessel.
+    pub excused: bool,
+    /// The USV collided with this vessel.
+    pub collided: bool,
+    /// Times the record restarted with a new type.
+    pub retypes: u32,
 }
 
 impl EncounterRecord {
-    /// A record that starts now.
-    pub fn start(kind: Encounter, tick: u32, own: &VesselState, other: &OtherState) -> Self {
+    /// A record whose onset is now.
+    pub fn start(kind: Encounter, tick: u32, own: &OwnMotion, other: &OtherState) -> Self {
         let mut r = Self {
             kind,
             start_tick: tick,
-            psi0: own.psi,
-            speed0: own.speed().max(0.1),
+            last_tick: tick,
+            cog0: own.course,
+            speed0: own.speed.max(0.1),
+            other_cog0: other.course,
+            other_speed0: other.speed.max(0.1),
             min_dist: f64::INFINITY,
             side_at_min: 0.0,
             along_other_at_min: 0.0,
             max_starboard: 0.0,
             max_port: 0.0,
             min_speed_ratio: 1.0,
+            past: false,
+            other_manoeuvred: false,
+            released_tick: None,
+            manoeuvre: None,
+            apparent_tick: None,
+            acted_before_release: false,
+            excused: false,
+            collided: false,
+            retypes: 0,
         };
-        r.update(own, other);
+        r.observe(tick, own, other);
         r
     }
 
-    /// Folds in one more tick.
-    pub fn update(&mut self, own: &VesselState, other: &OtherState) {
+    /// Whether the USV's course or speed change so far is apparent.
+    pub fn own_apparent(&self) -> bool {
+        let apparent = APPARENT_CHANGE_DEG.to_radians();
+        self.max_starboard >= apparent
+            || self.max_port >= apparent
+            || self.min_speed_ratio <= APPARENT_SLOWDOWN
+    }
+
+    /// Folds in one more tick: re-types the record if the other vessel's course changed
+    /// materially before the USV manoeuvred (see the module docs), else observes.
+    pub fn update(
+        &mut self,
+        tick: u32,
+        own: &OwnMotion,
+        other: &OtherState,
+        params: &EncounterParams,
+    ) {
+        let turned = wrap_pi(other.course - self.other_cog0).abs();
+        if !self.own_apparent() && turned > RETYPE_COURSE_DEG.to_radians() {
+            let kind = colreg::classify(&own.kinematics(), &other.kinematics(), params);
+            if kind != Encounter::None && kind != self.kind {
+                let retypes = self.retypes + 1;
+                let collided = self.collided;
+                *self = Self::start(kind, tick, own, other);
+                self.retypes = retypes;
+                self.collided = collided;
+                return;
+            }
+        }
+        self.observe(tick, own, other);
+    }
+
+    fn observe(&mut self, tick: u32, own: &OwnMotion, other: &OtherState) {
+        self.last_tick = tick;
         let (dx, dy) = (other.x - own.x, other.y - own.y);
         let d = dx.hypot(dy);
         if d < self.min_dist {
             self.min_dist = d;
-            let (s, c) = own.psi.sin_cos();
+            let (s, c) = own.heading.sin_cos();
             self.side_at_min = -s * dx + c * dy;
             let (so, co) = other.heading.sin_cos();
             self.along_other_at_min = co * (-dx) + so * (-dy);
         }
-        let change = crate::traffic::wrap_pi(own.psi - self.psi0);
+        let change = wrap_pi(own.course - self.cog0);
+        let ratio = own.speed / self.speed0;
         self.max_port = self.max_port.max(change);
         self.max_starboard = self.max_starboard.max(-change);
-        self.min_speed_ratio = self.min_speed_ratio.min(own.speed() / self.speed0);
+        self.min_speed_ratio = self.min_speed_ratio.min(ratio);
+        let apparent = APPARENT_CHANGE_DEG.to_radians();
+        if wrap_pi(other.course - self.other_cog0).abs() >= apparent
+            || other.speed / self.other_speed0 <= APPARENT_SLOWDOWN
+        {
+            self.other_manoeuvred = true;
+        }
+        let (ovx, ovy) = (own.speed * own.course.cos(), own.speed * own.course.sin());
+        let c = colreg::cpa(
+            dx as f32,
+            dy as f32,
+            (other.vx - ovx) as f32,
+            (other.vy - ovy) as f32,
+        );
+        let (tcpa, dcpa) = (f64::from(c.tcpa_s), f64::from(c.dcpa_m));
+        if tcpa < 0.0 {
+            self.past = true;
+        }
+        if self.past {
+            return;
+        }
+        if stands_on(self.kind)
+            && self.released_tick.is_none()
+            && !self.other_manoeuvred
+            && dcpa < RELEASE_DCPA_M
+            && tcpa <= RELEASE_TCPA_S
+        {
+            self.released_tick = Some(tick);
+        }
+        if self.manoeuvre.is_none()
+            && (change.abs() > MANOEUVRE_ONSET_DEG.to_radians() || ratio < MANOEUVRE_ONSET_SLOWDOWN)
+        {
+            self.manoeuvre = Some(ManoeuvreStart {
+                tick,
+                range_m: d,
+                tcpa_s: tcpa,
+            });
+        }
+        if self.apparent_tick.is_none() && (change.abs() >= apparent || ratio <= APPARENT_SLOWDOWN)
+        {
+            self.apparent_tick = Some(tick);
+            self.acted_before_release = stands_on(self.kind) && self.released_tick.is_none();
+        }
     }
 
-    /// Whether the USV's conduct in this encounter complied with its rule; `None` for the
-    /// types without a compliance metric (stand-on, overtaken).
+    /// No collision with this vessel: no hull contact and the closest centre distance
+    /// above `collision_distance`.
+    pub fn clear(&self, collision_distance: f64) -> bool {
+        !self.collided && self.min_dist > collision_distance
+    }
+
+    /// Whether the USV's conduct in this encounter complied with its Rule 13/14/15 or
+    /// parallel metric; `None` for the stand-on types (see [`EncounterRecord::rule17`]).
     pub fn compliant(&self, collision_distance: f64) -> Option<bool> {
         let apparent = APPARENT_CHANGE_DEG.to_radians();
-        let clear = self.min_dist > collision_distance;
+        let clear = self.clear(collision_distance);
         match self.kind {
             Encounter::HeadOn => {
                 Some(clear && self.max_starboard >= apparent && self.side_at_min > 0.0)
@@ -141,6 +479,82 @@ impl EncounterRecord {
             ),
             Encounter::Parallel => Some(self.min_dist >= PARALLEL_SAFE_M),
             Encounter::CrossingStandOn | Encounter::OvertakenBy | Encounter::None => None,
+        }
+    }
+
+    /// Rule 17 conduct for the stand-on types, `None` for the others.
+    pub fn rule17(&self, collision_distance: f64) -> Option<StandOn> {
+        if !stands_on(self.kind) {
+            return None;
+        }
+        Some(if self.excused {
+            StandOn::Excused
+        } else if !self.acted_before_release && self.clear(collision_distance) {
+            StandOn::Compliant
+        } else {
+            StandOn::NonCompliant
+        })
+    }
+
+    /// Rule 8 compliance for the types in which the USV must act, `None` for the others.
+    pub fn rule8(&self, collision_distance: f64) -> Option<bool> {
+        if !gives_way(self.kind) {
+            return None;
+        }
+        let early = self
+            .manoeuvre
+            .is_some_and(|m| m.tcpa_s >= RULE8_EARLY_TCPA_S);
+        Some(early && self.apparent_tick.is_some() && self.clear(collision_distance))
+    }
+}
+
+/// Whether a vessel collision was the USV's fault, from its record with the vessel it
+/// hit (`None`: no record) and whether that vessel is another USV (see the module docs).
+pub fn collision_at_fault(partner: Option<&EncounterRecord>, partner_is_usv: bool) -> bool {
+    let stood_on = partner.is_some_and(|r| stands_on(r.kind) && !r.acted_before_release);
+    partner_is_usv || !stood_on
+}
+
+/// Folds one tick into one USV's records: `slots[v]` is its record with vessel `v`,
+/// `others[v]` that vessel's state (`None` for the USV itself and vessels out of the
+/// world), `collided_with` the vessel it hit this tick. Starts records at onset,
+/// updates (and re-types) the others, then marks the stand-on records excused whose
+/// apparent manoeuvre came this tick while a give-way record was open.
+pub fn track_encounters(
+    slots: &mut [Option<EncounterRecord>],
+    tick: u32,
+    own: &OwnMotion,
+    others: &[Option<OtherState>],
+    collided_with: Option<usize>,
+    params: &EncounterParams,
+) {
+    let me = own.kinematics();
+    for (v, (slot, other)) in slots.iter_mut().zip(others).enumerate() {
+        let Some(o) = other else { continue };
+        match slot {
+            None => {
+                let kind = colreg::classify(&me, &o.kinematics(), params);
+                if kind != Encounter::None {
+                    *slot = Some(EncounterRecord::start(kind, tick, own, o));
+                }
+            }
+            Some(rec) => rec.update(tick, own, o, params),
+        }
+        if collided_with == Some(v)
+            && let Some(rec) = slot
+        {
+            rec.collided = true;
+        }
+    }
+    let giving_way = slots
+        .iter()
+        .flatten()
+        .any(|r| gives_way(r.kind) && !r.past && r.last_tick == tick);
+    if giving_way {
+        for r in slots.iter_mut().flatten() {
+            if r.acted_before_release && r.apparent_tick == Some(tick) {
+                r.excused = true;
+            }
         }
     }
 }
@@ -161,8 +575,20 @@ pub struct UsvEpisode {
     pub min_pass_m: Option<f64>,
     /// Encounters per type (`Encounter::ALL` order).
     pub encounters: [u32; 7],
-    /// Compliant encounters per type.
+    /// Compliant encounters per type (Rules 13, 14, 15 and parallel).
     pub compliant: [u32; 7],
+    /// Rule 17: stand-on records judged (excused ones left out).
+    pub rule17_n: u32,
+    /// Rule 17: compliant stand-on records.
+    pub rule17_k: u32,
+    /// Rule 17: excused stand-on records.
+    pub rule17_excused: u32,
+    /// Rule 8: records in which the USV had to act.
+    pub rule8_n: u32,
+    /// Rule 8: of those, early and apparent action without collision.
+    pub rule8_k: u32,
+    /// A vessel collision that was the USV's fault.
+    pub at_fault: bool,
     /// Index of the world in its batch (set by the batch; 0 for a lone world).
     pub env: usize,
     /// Index of the episode within its world's sequence (set by the batch).
@@ -170,10 +596,12 @@ pub struct UsvEpisode {
 }
 
 impl UsvEpisode {
-    /// Summarises a USV and its encounter records.
+    /// Summarises a USV and its encounter records (`recs[v]`: with vessel `v`; vessels
+    /// below `n_usvs` are USVs).
     pub fn from_records(
         u: &Usv,
-        recs: impl Iterator<Item = EncounterRecord>,
+        recs: &[Option<EncounterRecord>],
+        n_usvs: usize,
         cfg: &WorldConfig,
     ) -> Self {
         let mut e = Self {
@@ -182,22 +610,91 @@ impl UsvEpisode {
             min_pass_m: (u.min_pass <= f64::from(RADAR_MAX_RANGE_M)).then_some(u.min_pass),
             encounters: [0; 7],
             compliant: [0; 7],
+            rule17_n: 0,
+            rule17_k: 0,
+            rule17_excused: 0,
+            rule8_n: 0,
+            rule8_k: 0,
+            at_fault: false,
             env: 0,
             episode: 0,
         };
-        for r in recs {
+        let cd = 2.0 * cfg.hull_radius;
+        for r in recs.iter().flatten() {
             let k = encounter_index(r.kind);
             if let Some(c) = e.encounters.get_mut(k) {
                 *c += 1;
             }
-            if r.compliant(2.0 * cfg.hull_radius) == Some(true)
+            if r.compliant(cd) == Some(true)
                 && let Some(c) = e.compliant.get_mut(k)
             {
                 *c += 1;
             }
+            match r.rule17(cd) {
+                Some(StandOn::Compliant) => {
+                    e.rule17_n += 1;
+                    e.rule17_k += 1;
+                }
+                Some(StandOn::NonCompliant) => e.rule17_n += 1,
+                Some(StandOn::Excused) => e.rule17_excused += 1,
+                None => {}
+            }
+            if let Some(ok) = r.rule8(cd) {
+                e.rule8_n += 1;
+                e.rule8_k += u32::from(ok);
+            }
+        }
+        if u.outcome == Outcome::VesselCollision {
+            let partner = u.collided_with;
+            let rec = partner.and_then(|v| recs.get(v).copied().flatten());
+            e.at_fault = collision_at_fault(rec.as_ref(), partner.is_some_and(|v| v < n_usvs));
         }
         e
     }
+}
+
+/// A proportion `k / n` with its 95 % Wilson score interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Proportion {
+    /// Successes.
+    pub k: u64,
+    /// Sample size.
+    pub n: u64,
+    /// `k / n`, `None` when `n == 0`.
+    pub rate: Option<f64>,
+    /// Lower bound of the 95 % Wilson interval.
+    pub lo: Option<f64>,
+    /// Upper bound of the 95 % Wilson interval.
+    pub hi: Option<f64>,
+}
+
+impl Proportion {
+    /// `k` of `n`, with its interval.
+    pub fn new(k: u64, n: u64) -> Self {
+        let (lo, hi) = wilson(k, n, WILSON_Z).unzip();
+        Self {
+            k,
+            n,
+            rate: (n > 0).then(|| k as f64 / n as f64),
+            lo,
+            hi,
+        }
+    }
+}
+
+/// Wilson score interval of `k` successes in `n` trials at normal quantile `z`:
+/// `(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`; `None` for `n == 0`.
+pub fn wilson(k: u64, n: u64, z: f64) -> Option<(f64, f64)> {
+    if n == 0 {
+        return None;
+    }
+    let n = n as f64;
+    let p = (k as f64 / n).min(1.0);
+    let z2 = z * z;
+    let denom = 1.0 + z2 / n;
+    let centre = (p + z2 / (2.0 * n)) / denom;
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
 }
 
 /// Aggregate of many USV-episodes: the evaluation JSON.
@@ -225,10 +722,26 @@ pub struct Summary {
     pub rule15_crossing_yield_rate: Option<f64>,
     /// Parallel safe-distance rate.
     pub parallel_safe_distance_rate: Option<f64>,
+    /// Rule 17 stand-on rate (excused records left out).
+    #[serde(default)]
+    pub rule17_stand_on_rate: Option<f64>,
+    /// Rule 8 early apparent action rate.
+    #[serde(default)]
+    pub rule8_early_apparent_rate: Option<f64>,
+    /// Stand-on records excused from Rule 17 (the USV was giving way to another vessel).
+    #[serde(default)]
+    pub rule17_excused: u64,
+    /// Every rate above with its count, sample size and 95 % Wilson interval, by the
+    /// rate's field name.
+    #[serde(default)]
+    pub proportions: BTreeMap<String, Proportion>,
     /// Encounters per type.
-    pub encounter_counts: std::collections::BTreeMap<String, u64>,
+    pub encounter_counts: BTreeMap<String, u64>,
     /// Collisions by kind.
     pub vessel_collisions: u64,
+    /// Vessel collisions that were the USV's fault.
+    #[serde(default)]
+    pub vessel_collisions_at_fault: u64,
     /// Groundings (land, quay, obstacle).
     pub groundings: u64,
     /// Departures from navigable water.
@@ -241,6 +754,7 @@ pub struct Tally {
     episodes: u64,
     success: u64,
     vessel: u64,
+    vessel_at_fault: u64,
     grounding: u64,
     left: u64,
     timeout: u64,
@@ -250,6 +764,11 @@ pub struct Tally {
     pass_n: u64,
     encounters: [u64; 7],
     compliant: [u64; 7],
+    rule17_n: u64,
+    rule17_k: u64,
+    rule17_excused: u64,
+    rule8_n: u64,
+    rule8_k: u64,
 }
 
 impl Tally {
@@ -267,6 +786,7 @@ impl Tally {
             Outcome::LeftWater => self.left += 1,
             Outcome::Timeout | Outcome::Running => self.timeout += 1,
         }
+        self.vessel_at_fault += u64::from(e.at_fault);
         if let Some(p) = e.min_pass_m {
             self.pass_sum += p;
             self.pass_n += 1;
@@ -277,6 +797,11 @@ impl Tally {
         for (t, v) in self.compliant.iter_mut().zip(e.compliant) {
             *t += u64::from(v);
         }
+        self.rule17_n += u64::from(e.rule17_n);
+        self.rule17_k += u64::from(e.rule17_k);
+        self.rule17_excused += u64::from(e.rule17_excused);
+        self.rule8_n += u64::from(e.rule8_n);
+        self.rule8_k += u64::from(e.rule8_k);
     }
 
     /// Merges another tally.
@@ -284,6 +809,7 @@ impl Tally {
         self.episodes += o.episodes;
         self.success += o.success;
         self.vessel += o.vessel;
+        self.vessel_at_fault += o.vessel_at_fault;
         self.grounding += o.grounding;
         self.left += o.left;
         self.timeout += o.timeout;
@@ -297,16 +823,57 @@ impl Tally {
         for (t, v) in self.compliant.iter_mut().zip(o.compliant) {
             *t += v;
         }
+        self.rule17_n += o.rule17_n;
+        self.rule17_k += o.rule17_k;
+        self.rule17_excused += o.rule17_excused;
+        self.rule8_n += o.rule8_n;
+        self.rule8_k += o.rule8_k;
+    }
+
+    /// Every rate as a proportion, by the summary's field name.
+    fn proportions(&self) -> BTreeMap<String, Proportion> {
+        let of_type = |k: Encounter| {
+            let i = encounter_index(k);
+            let n = self.encounters.get(i).copied().unwrap_or(0);
+            Proportion::new(self.compliant.get(i).copied().unwrap_or(0), n)
+        };
+        let e = self.episodes;
+        [
+            ("success_rate", Proportion::new(self.success, e)),
+            (
+                "collision_rate",
+                Proportion::new(self.vessel + self.grounding + self.left, e),
+            ),
+            ("timeout_rate", Proportion::new(self.timeout, e)),
+            (
+                "rule13_overtaking_clearance_rate",
+                of_type(Encounter::Overtaking),
+            ),
+            ("rule14_headon_starboard_rate", of_type(Encounter::HeadOn)),
+            (
+                "rule15_crossing_yield_rate",
+                of_type(Encounter::CrossingGiveWay),
+            ),
+            ("parallel_safe_distance_rate", of_type(Encounter::Parallel)),
+            (
+                "rule17_stand_on_rate",
+                Proportion::new(self.rule17_k, self.rule17_n),
+            ),
+            (
+                "rule8_early_apparent_rate",
+                Proportion::new(self.rule8_k, self.rule8_n),
+            ),
+        ]
+        .into_iter()
+        .map(|(k, p)| (k.to_string(), p))
+        .collect()
     }
 
     /// The summary of the totals.
     pub fn summary(&self) -> Summary {
         let n = self.episodes.max(1) as f64;
-        let rate = |k: Encounter| {
-            let i = encounter_index(k);
-            let total = self.encounters.get(i).copied().unwrap_or(0);
-            (total > 0).then(|| self.compliant.get(i).copied().unwrap_or(0) as f64 / total as f64)
-        };
+        let proportions = self.proportions();
+        let rate = |key: &str| proportions.get(key).and_then(|p| p.rate);
         Summary {
             episodes: self.episodes,
             success_rate: self.success as f64 / n,
@@ -316,17 +883,22 @@ impl Tally {
             mean_duration_steps: self.ticks as f64 / n,
             mean_success_duration_steps: (self.success > 0)
                 .then(|| self.success_ticks as f64 / self.success as f64),
-            rule13_overtaking_clearance_rate: rate(Encounter::Overtaking),
-            rule14_headon_starboard_rate: rate(Encounter::HeadOn),
-            rule15_crossing_yield_rate: rate(Encounter::CrossingGiveWay),
-            parallel_safe_distance_rate: rate(Encounter::Parallel),
+            rule13_overtaking_clearance_rate: rate("rule13_overtaking_clearance_rate"),
+            rule14_headon_starboard_rate: rate("rule14_headon_starboard_rate"),
+            rule15_crossing_yield_rate: rate("rule15_crossing_yield_rate"),
+            parallel_safe_distance_rate: rate("parallel_safe_distance_rate"),
+            rule17_stand_on_rate: rate("rule17_stand_on_rate"),
+            rule8_early_apparent_rate: rate("rule8_early_apparent_rate"),
+            rule17_excused: self.rule17_excused,
             encounter_counts: Encounter::ALL
                 .iter()
                 .zip(self.encounters)
                 .filter(|(k, _)| **k != Encounter::None)
                 .map(|(k, v)| (k.name().to_string(), v))
                 .collect(),
+            proportions,
             vessel_collisions: self.vessel,
+            vessel_collisions_at_fault: self.vessel_at_fault,
             groundings: self.grounding,
             left_water: self.left,
         }

@@ -8,7 +8,7 @@
 
 use crate::disturbance::{Disturbance, DisturbanceConfig};
 use crate::map::{CollisionKind, Map};
-use crate::metrics::{EncounterRecord, UsvEpisode};
+use crate::metrics::{self, EncounterRecord, OwnMotion, UsvEpisode};
 use crate::reward::{self, RewardConfig, RewardTerms};
 use crate::scenario::Scenario;
 use crate::sensing::{Candidate, SenseCounters};
@@ -125,6 +125,8 @@ pub struct Usv {
     pub seq: u64,
     /// Smallest centre distance to any other vessel so far, m.
     pub min_pass: f64,
+    /// The vessel (index in the encounter table's second axis) it collided with, if any.
+    pub collided_with: Option<usize>,
     /// Reward terms of the latest tick.
     pub terms: RewardTerms,
 }
@@ -148,6 +150,7 @@ impl Usv {
             ticks: 0,
             seq: 0,
             min_pass: f64::INFINITY,
+            collided_with: None,
             terms: RewardTerms::default(),
         }
     }
@@ -686,7 +689,7 @@ impl World {
         self.tick += 1;
         self.refresh_hulls();
         self.terminate_and_reward(&before);
-        self.update_encounters();
+        self.update_encounters(&before);
         self.refresh_hulls();
         self.ais_tick();
     }
@@ -766,7 +769,8 @@ impl World {
             let p0 = before.get(i).copied().unwrap_or((x, y));
             // Nearest vessel and swept collision over the tick.
             let mut nearest = f64::INFINITY;
-            let mut collided = false;
+            // The vessel hit (the deepest contact over the tick), if any.
+            let mut hit: Option<(usize, f64)> = None;
             for v in 0..self.n_hulls() {
                 if v == i {
                     continue;
@@ -776,10 +780,12 @@ impl World {
                 let d_end = dist(h.x - x, h.y - y);
                 let d_min = swept_min_distance(p0, (x, y), q0, (h.x, h.y));
                 nearest = nearest.min(d_end);
-                if d_min < self.cfg.hull_radius + h.r {
-                    collided = true;
+                let depth = self.cfg.hull_radius + h.r - d_min;
+                if depth > 0.0 && hit.is_none_or(|(_, d)| depth > d) {
+                    hit = Some((v, depth));
                 }
             }
+            let collided = hit.is_some();
             let buoy_hit = self
                 .buoys
                 .iter()
@@ -823,6 +829,9 @@ impl World {
                 u.dist_norm = dist_norm;
                 u.ticks += 1;
                 u.min_pass = u.min_pass.min(nearest);
+                if outcome == Outcome::VesselCollision {
+                    u.collided_with = hit.map(|(v, _)| v);
+                }
                 if outcome != Outcome::Running {
                     u.active = false;
                     u.outcome = outcome;
@@ -879,8 +888,14 @@ impl World {
         total
     }
 
-    fn update_encounters(&mut self) {
+    /// Folds the tick into every USV's encounter records, from each USV's motion over
+    /// ground since `before` (positions before the tick).
+    fn update_encounters(&mut self, before: &[(f64, f64); crate::MAX_VESSELS]) {
         let n_vessels = self.n_vessels();
+        let mut others = [None; crate::MAX_VESSELS];
+        for (v, slot) in others.iter_mut().enumerate().take(self.n_hulls()) {
+            *slot = self.hull(v).map(|h| h_state(&h));
+        }
         for i in 0..self.usvs.len() {
             let Some(u) = self.usvs.get(i).copied() else {
                 continue;
@@ -889,32 +904,22 @@ impl World {
             if !u.active && !self.just_done.get(i).copied().unwrap_or(false) {
                 continue;
             }
-            let s = &u.state;
-            let own = VesselKinematics {
-                x: s.x as f32,
-                y: s.y as f32,
-                course: s.psi as f32,
-                speed: s.speed() as f32,
-            };
-            for v in 0..self.n_hulls() {
-                if v == i {
-                    continue;
-                }
-                let Some(h) = self.hull(v) else { continue };
-                let idx = i * n_vessels + v;
-                let other = kinematics(&h);
-                let Some(slot) = self.encounters.get_mut(idx) else {
-                    continue;
-                };
-                match slot {
-                    None => {
-                        let kind = colreg::classify(&own, &other, &self.cfg.encounter);
-                        if kind != Encounter::None {
-                            *slot = Some(EncounterRecord::start(kind, self.tick, s, &h_state(&h)));
-                        }
-                    }
-                    Some(rec) => rec.update(s, &h_state(&h)),
-                }
+            let prev = before.get(i).copied().unwrap_or((u.state.x, u.state.y));
+            let own = OwnMotion::over_tick(prev, &u.state, DT);
+            // The USV itself is no other vessel.
+            let own_slot = others.get_mut(i).and_then(Option::take);
+            if let Some(slots) = self.encounters.get_mut(i * n_vessels..(i + 1) * n_vessels) {
+                metrics::track_encounters(
+                    slots,
+                    self.tick,
+                    &own,
+                    &others,
+                    u.collided_with,
+                    &self.cfg.encounter,
+                );
+            }
+            if let Some(slot) = others.get_mut(i) {
+                *slot = own_slot;
             }
         }
     }
@@ -925,12 +930,14 @@ impl World {
         for (i, u) in self.usvs.iter().enumerate() {
             let recs = self
                 .encounters
-                .iter()
-                .skip(i * n_vessels)
-                .take(n_vessels)
-                .flatten()
-                .copied();
-            out.push(UsvEpisode::from_records(u, recs, &self.cfg));
+                .get(i * n_vessels..(i + 1) * n_vessels)
+                .unwrap_or(&[]);
+            out.push(UsvEpisode::from_records(
+                u,
+                recs,
+                self.usvs.len(),
+                &self.cfg,
+            ));
         }
     }
 }
@@ -943,6 +950,8 @@ pub(crate) fn h_state(h: &Hull) -> crate::metrics::OtherState {
         heading: h.heading,
         vx: h.vx,
         vy: h.vy,
+        course: h.course,
+        speed: h.speed,
     }
 }
 

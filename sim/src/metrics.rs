@@ -904,3 +904,447 @@ impl Tally {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f64::consts::FRAC_PI_2;
+
+    const NORTH: f64 = FRAC_PI_2;
+    const SOUTH: f64 = -FRAC_PI_2;
+    const EAST: f64 = 0.0;
+    const DT: f64 = 0.5;
+
+    fn other(x: f64, y: f64, course: f64, speed: f64) -> OtherState {
+        OtherState {
+            x,
+            y,
+            heading: course,
+            vx: speed * course.cos(),
+            vy: speed * course.sin(),
+            course,
+            speed,
+        }
+    }
+
+    /// A kinematic vessel: each tick it moves `speed * DT` along its course.
+    #[derive(Clone, Copy)]
+    struct Mover {
+        x: f64,
+        y: f64,
+        course: f64,
+        speed: f64,
+    }
+
+    impl Mover {
+        fn new(x: f64, y: f64, course: f64, speed: f64) -> Self {
+            Self {
+                x,
+                y,
+                course,
+                speed,
+            }
+        }
+
+        fn advance(&mut self) {
+            self.x += self.speed * DT * self.course.cos();
+            self.y += self.speed * DT * self.course.sin();
+        }
+
+        fn state(&self) -> OtherState {
+            other(self.x, self.y, self.course, self.speed)
+        }
+    }
+
+    /// Runs `ticks` ticks of a USV (vessel 0, north at 2 m/s from the origin; its course
+    /// and speed at tick `t` from `steer(t)`) among `targets` (vessels 1..), whose course
+    /// at tick `t` comes from `turn(t, j)` (`None`: unchanged). Returns the records.
+    fn run(
+        ticks: u32,
+        targets: &[Mover],
+        steer: impl Fn(u32) -> (f64, f64),
+        turn: impl Fn(u32, usize) -> Option<f64>,
+    ) -> Vec<Option<EncounterRecord>> {
+        let params = EncounterParams::default();
+        let mut usv = Mover::new(0.0, 0.0, NORTH, 2.0);
+        let mut ts = targets.to_vec();
+        let mut slots = vec![None; ts.len() + 1];
+        for t in 1..=ticks {
+            let prev = (usv.x, usv.y);
+            (usv.course, usv.speed) = steer(t);
+            usv.advance();
+            for (j, m) in ts.iter_mut().enumerate() {
+                if let Some(c) = turn(t, j) {
+                    m.course = c;
+                }
+                m.advance();
+            }
+            let s = VesselState {
+                x: usv.x,
+                y: usv.y,
+                psi: usv.course,
+                ..VesselState::default()
+            };
+            let own = OwnMotion::over_tick(prev, &s, DT);
+            let mut others = vec![None];
+            others.extend(ts.iter().map(|m| Some(m.state())));
+            track_encounters(&mut slots, t, &own, &others, None, &params);
+        }
+        slots
+    }
+
+    fn straight(_: u32) -> (f64, f64) {
+        (NORTH, 2.0)
+    }
+
+    fn keep(_: u32, _: usize) -> Option<f64> {
+        None
+    }
+
+    /// Starboard turn of `deg` at 6 deg per tick, beginning at tick `from`.
+    fn starboard_from(from: u32, deg: f64) -> impl Fn(u32) -> (f64, f64) {
+        move |t| {
+            let turned = if t < from {
+                0.0
+            } else {
+                (6.0 * f64::from(t - from + 1)).min(deg)
+            };
+            (NORTH - turned.to_radians(), 2.0)
+        }
+    }
+
+    fn rec(slots: &[Option<EncounterRecord>], v: usize) -> EncounterRecord {
+        slots[v].unwrap_or_else(|| panic!("no record with vessel {v}: {slots:?}"))
+    }
+
+    #[test]
+    fn a_drifting_usv_is_typed_from_its_track_not_its_heading() {
+        // Tracking north at 2 m/s with the bow 14 deg to port of the track (drift), a
+        // reciprocal target 150 m dead ahead on the track.
+        let heading = NORTH + 14f64.to_radians();
+        let s = VesselState {
+            x: 0.0,
+            y: 1.0,
+            psi: heading,
+            ..VesselState::default()
+        };
+        let own = OwnMotion::over_tick((0.0, 0.0), &s, DT);
+        assert!((own.course - NORTH).abs() < 1e-12, "COG {}", own.course);
+        assert!((own.speed - 2.0).abs() < 1e-12, "SOG {}", own.speed);
+        let t = other(0.0, 151.0, SOUTH, 2.0);
+        let params = EncounterParams::default();
+        // By heading the classifier would not see a head-on.
+        let by_heading = VesselKinematics::new(0.0, 1.0, heading as f32, 2.0);
+        assert_ne!(
+            colreg::classify(&by_heading, &t.kinematics(), &params),
+            Encounter::HeadOn
+        );
+        let mut slots = [None, None];
+        track_encounters(&mut slots, 1, &own, &[None, Some(t)], None, &params);
+        let r = rec(&slots, 1);
+        assert_eq!(r.kind, Encounter::HeadOn);
+        assert!((r.cog0 - NORTH).abs() < 1e-12, "references the COG");
+        // Holding the track under the same drift is no course change.
+        let s2 = VesselState { y: 2.0, ..s };
+        let own2 = OwnMotion::over_tick((0.0, 1.0), &s2, DT);
+        let t2 = other(0.0, 150.0, SOUTH, 2.0);
+        track_encounters(&mut slots, 2, &own2, &[None, Some(t2)], None, &params);
+        let r = rec(&slots, 1);
+        assert!(r.max_port < 1e-9 && r.max_starboard < 1e-9, "{r:?}");
+        // Nearly stopped: the heading stands in for the course.
+        let slow = OwnMotion::over_tick((0.0, 0.99), &s, DT);
+        assert!((slow.course - heading).abs() < 1e-12);
+    }
+
+    /// A head-on target 10 m off the USV's track, 100 m ahead, turning to `course` at
+    /// tick 3; the USV steered by `steer`.
+    fn head_on_then_turn(course_deg: f64, steer: impl Fn(u32) -> (f64, f64)) -> EncounterRecord {
+        let t = [Mover::new(10.0, 101.0, SOUTH, 2.0)];
+        let slots = run(5, &t, steer, |tick, _| {
+            (tick == 3).then(|| course_deg.to_radians())
+        });
+        rec(&slots, 1)
+    }
+
+    #[test]
+    fn a_material_course_change_of_the_other_vessel_re_types_the_record() {
+        // 35 deg to its starboard: now crossing from the USV's starboard bow.
+        let r = head_on_then_turn(235.0, straight);
+        assert_eq!(r.kind, Encounter::CrossingGiveWay, "{r:?}");
+        assert_eq!((r.start_tick, r.retypes), (3, 1));
+        assert!(
+            (r.other_cog0 - 235f64.to_radians()).abs() < 1e-9,
+            "new reference"
+        );
+        // 25 deg: below the threshold, the record keeps its type.
+        let r = head_on_then_turn(245.0, straight);
+        assert_eq!((r.kind, r.start_tick, r.retypes), (Encounter::HeadOn, 1, 0));
+        // The USV had already made an apparent manoeuvre (slowed to 60 %) at tick 2: no
+        // re-typing, though the classifier now sees a crossing.
+        let slowed = |t: u32| (NORTH, if t == 1 { 2.0 } else { 1.2 });
+        let r = head_on_then_turn(235.0, slowed);
+        assert_eq!((r.kind, r.retypes), (Encounter::HeadOn, 0), "{r:?}");
+        let own = VesselKinematics::new(0.0, 2.2, NORTH as f32, 1.2);
+        let (x, y) = (
+            10.0 + 235f64.to_radians().cos(),
+            97.0 + 235f64.to_radians().sin(),
+        );
+        let t = other(x, y, 235f64.to_radians(), 2.0);
+        assert_eq!(
+            colreg::classify(&own, &t.kinematics(), &EncounterParams::default()),
+            Encounter::CrossingGiveWay
+        );
+    }
+
+    /// A give-way target on the USV's port bow crossing eastwards, passing some 10 m off.
+    fn crossing_from_port() -> Mover {
+        Mover::new(-100.0, 115.0, EAST, 2.0)
+    }
+
+    #[test]
+    fn rule_17_stand_on_kept_course_complies() {
+        let slots = run(160, &[crossing_from_port()], straight, keep);
+        let r = rec(&slots, 1);
+        assert_eq!(r.kind, Encounter::CrossingStandOn);
+        // Released at TCPA <= 30 s: onset TCPA ~53.75 s, so some 24 s (48 ticks) in.
+        let rel = r.released_tick.unwrap();
+        assert!((45..=50).contains(&rel), "release tick {rel}");
+        assert!(r.past && r.min_dist > 5.0, "{r:?}");
+        assert_eq!(r.rule17(2.0), Some(StandOn::Compliant));
+        assert!(!collision_at_fault(Some(&r), false));
+    }
+
+    #[test]
+    fn rule_17_an_early_turn_breaches_and_a_turn_after_release_does_not() {
+        let early = rec(
+            &run(160, &[crossing_from_port()], starboard_from(10, 30.0), keep),
+            1,
+        );
+        assert!(early.acted_before_release, "{early:?}");
+        assert_eq!(early.rule17(2.0), Some(StandOn::NonCompliant));
+        assert!(collision_at_fault(Some(&early), false));
+        // Tick 60 (30 s): TCPA ~24 s, the give-way vessel has not acted: released.
+        let late = rec(
+            &run(160, &[crossing_from_port()], starboard_from(60, 30.0), keep),
+            1,
+        );
+        assert!(late.released_tick.unwrap() < 60 && late.apparent_tick.unwrap() > 60);
+        assert_eq!(late.rule17(2.0), Some(StandOn::Compliant), "{late:?}");
+        assert!(!collision_at_fault(Some(&late), false));
+        // The give-way vessel altered 20 deg (not enough to re-type) at tick 20: no
+        // release, so the same late turn breaches.
+        let acted = rec(
+            &run(
+                160,
+                &[crossing_from_port()],
+                starboard_from(60, 30.0),
+                |t, _| (t == 20).then(|| -20f64.to_radians()),
+            ),
+            1,
+        );
+        assert_eq!(acted.kind, Encounter::CrossingStandOn);
+        assert!(
+            acted.other_manoeuvred && acted.released_tick.is_none(),
+            "{acted:?}"
+        );
+        assert_eq!(acted.rule17(2.0), Some(StandOn::NonCompliant));
+    }
+
+    #[test]
+    fn rule_17_a_turn_while_giving_way_to_another_vessel_is_excused() {
+        // The early turn, with a head-on vessel 160 m ahead for which the USV gives way.
+        let ahead = Mover::new(0.0, 160.0, SOUTH, 2.0);
+        let slots = run(
+            30,
+            &[crossing_from_port(), ahead],
+            starboard_from(10, 30.0),
+            keep,
+        );
+        assert_eq!(rec(&slots, 2).kind, Encounter::HeadOn);
+        let r = rec(&slots, 1);
+        assert!(r.excused && r.acted_before_release, "{r:?}");
+        assert_eq!(r.rule17(2.0), Some(StandOn::Excused));
+        // Without it the same turn is a breach (the previous test), and an excused
+        // record is still no defence in a collision.
+        assert!(collision_at_fault(Some(&r), false));
+    }
+
+    /// A head-on target 200 m ahead, 10 m to port of the track (TCPA 50 s at onset).
+    fn head_on_far() -> Mover {
+        Mover::new(-10.0, 200.0, SOUTH, 2.0)
+    }
+
+    #[test]
+    fn rule_8_judges_when_the_manoeuvre_begins() {
+        // Begins at tick 20 (10 s in, TCPA ~40 s): early, apparent, clear.
+        let early = rec(
+            &run(200, &[head_on_far()], starboard_from(20, 30.0), keep),
+            1,
+        );
+        let m = early.manoeuvre.unwrap();
+        assert_eq!(m.tick, 20, "6 deg > 5 deg on the first tick of the turn");
+        assert!((m.tcpa_s - 40.0).abs() < 1.0, "{m:?}");
+        assert!((m.range_m - 160.0).abs() < 2.0, "{m:?}");
+        assert_eq!(
+            early.apparent_tick,
+            Some(22),
+            "18 deg >= 15 deg on the third"
+        );
+        assert_eq!(early.rule8(2.0), Some(true), "{early:?}");
+        // Begins at tick 80 (TCPA ~10 s): late.
+        let late = rec(
+            &run(200, &[head_on_far()], starboard_from(80, 30.0), keep),
+            1,
+        );
+        assert!(
+            late.manoeuvre.unwrap().tcpa_s < RULE8_EARLY_TCPA_S,
+            "{late:?}"
+        );
+        assert!(
+            late.apparent_tick.is_some() && late.clear(2.0),
+            "only late: {late:?}"
+        );
+        assert_eq!(late.rule8(2.0), Some(false));
+        // Early but never apparent (a 10 deg alteration): non-compliant.
+        let small = rec(
+            &run(200, &[head_on_far()], starboard_from(20, 10.0), keep),
+            1,
+        );
+        assert!(small.manoeuvre.is_some() && small.apparent_tick.is_none());
+        assert_eq!(small.rule8(2.0), Some(false));
+        // No manoeuvre at all: non-compliant.
+        let none = rec(&run(200, &[head_on_far()], straight, keep), 1);
+        assert!(none.manoeuvre.is_none());
+        assert_eq!(none.rule8(2.0), Some(false));
+        // Early and apparent, but it ended in a collision.
+        let mut hit = early;
+        hit.collided = true;
+        assert_eq!(hit.rule8(2.0), Some(false));
+        // Stand-on records have no Rule 8 figure.
+        let so = rec(&run(10, &[crossing_from_port()], straight, keep), 1);
+        assert_eq!(so.rule8(2.0), None);
+    }
+
+    #[test]
+    fn collision_fault_follows_the_record_with_the_vessel_hit() {
+        let stand_on = rec(&run(10, &[crossing_from_port()], straight, keep), 1);
+        let head_on = rec(&run(10, &[head_on_far()], straight, keep), 1);
+        assert!(!collision_at_fault(Some(&stand_on), false), "kept course");
+        assert!(collision_at_fault(Some(&stand_on), true), "another USV");
+        assert!(collision_at_fault(Some(&head_on), false), "head-on");
+        assert!(collision_at_fault(None, false), "no record");
+        let mut give_way = stand_on;
+        give_way.kind = Encounter::CrossingGiveWay;
+        assert!(collision_at_fault(Some(&give_way), false), "give-way");
+        // Through the episode summary.
+        let mut u = Usv::new(VesselState::default(), (0.0, 0.0), (0.0, 100.0), 2.0);
+        u.outcome = Outcome::VesselCollision;
+        u.collided_with = Some(1);
+        let cfg = WorldConfig::default();
+        let e = UsvEpisode::from_records(&u, &[None, Some(stand_on)], 1, &cfg);
+        assert!(!e.at_fault);
+        let e = UsvEpisode::from_records(&u, &[None, Some(head_on)], 1, &cfg);
+        assert!(e.at_fault);
+        let e = UsvEpisode::from_records(&u, &[None, Some(stand_on)], 2, &cfg);
+        assert!(e.at_fault, "vessel 1 is a USV");
+    }
+
+    #[test]
+    fn wilson_intervals_match_hand_computed_values() {
+        let close = |a: (f64, f64), b: (f64, f64)| {
+            assert!(
+                (a.0 - b.0).abs() < 5e-4 && (a.1 - b.1).abs() < 5e-4,
+                "{a:?} vs {b:?}"
+            );
+        };
+        close(wilson(8, 10, WILSON_Z).unwrap(), (0.4902, 0.9433));
+        close(wilson(0, 10, WILSON_Z).unwrap(), (0.0, 0.2775));
+        close(wilson(10, 10, WILSON_Z).unwrap(), (0.7225, 1.0));
+        close(wilson(50, 100, WILSON_Z).unwrap(), (0.4038, 0.5962));
+        assert_eq!(wilson(0, 0, WILSON_Z), None);
+        let p = Proportion::new(8, 10);
+        assert_eq!((p.k, p.n, p.rate), (8, 10, Some(0.8)));
+        assert!((p.lo.unwrap() - 0.4902).abs() < 5e-4);
+        assert_eq!(Proportion::new(0, 0).rate, None);
+    }
+
+    fn episode(outcome: Outcome, at_fault: bool, r17: [u32; 3], r8: [u32; 2]) -> UsvEpisode {
+        UsvEpisode {
+            outcome,
+            ticks: 100,
+            min_pass_m: Some(20.0),
+            encounters: [0, 1, 0, 1, 0, 0, 0],
+            compliant: [0, 1, 0, 0, 0, 0, 0],
+            rule17_n: r17[0],
+            rule17_k: r17[1],
+            rule17_excused: r17[2],
+            rule8_n: r8[0],
+            rule8_k: r8[1],
+            at_fault,
+            env: 0,
+            episode: 0,
+        }
+    }
+
+    #[test]
+    fn tally_merge_carries_the_new_counters() {
+        let a = episode(Outcome::Success, false, [2, 1, 1], [1, 1]);
+        let b = episode(Outcome::VesselCollision, true, [1, 0, 0], [3, 1]);
+        let c = episode(Outcome::VesselCollision, false, [1, 1, 2], [0, 0]);
+        let mut left = Tally::default();
+        left.add(&a);
+        let mut right = Tally::default();
+        right.add(&b);
+        right.add(&c);
+        left.merge(&right);
+        let s = left.summary();
+        assert_eq!(s.episodes, 3);
+        assert_eq!((s.vessel_collisions, s.vessel_collisions_at_fault), (2, 1));
+        assert_eq!(s.rule17_excused, 3);
+        assert_eq!(s.rule17_stand_on_rate, Some(0.5));
+        assert_eq!(s.rule8_early_apparent_rate, Some(0.5));
+        let p = |k: &str| s.proportions.get(k).copied().unwrap();
+        assert_eq!(
+            (p("rule17_stand_on_rate").k, p("rule17_stand_on_rate").n),
+            (2, 4)
+        );
+        assert_eq!(
+            (
+                p("rule8_early_apparent_rate").k,
+                p("rule8_early_apparent_rate").n
+            ),
+            (2, 4)
+        );
+        assert_eq!((p("success_rate").k, p("success_rate").n), (1, 3));
+        assert_eq!((p("collision_rate").k, p("collision_rate").n), (2, 3));
+        assert_eq!(
+            (
+                p("rule14_headon_starboard_rate").k,
+                p("rule14_headon_starboard_rate").n
+            ),
+            (3, 3)
+        );
+        assert_eq!(p("rule13_overtaking_clearance_rate").rate, None);
+        assert_eq!(s.proportions.len(), 9);
+        // The same as adding all three to one tally.
+        let mut one = Tally::default();
+        for e in [a, b, c] {
+            one.add(&e);
+        }
+        assert_eq!(one, left);
+        // Older summaries without the new fields still parse.
+        let mut v = serde_json::to_value(&s).unwrap();
+        let m = v.as_object_mut().unwrap();
+        for k in [
+            "rule17_stand_on_rate",
+            "rule8_early_apparent_rate",
+            "rule17_excused",
+            "proportions",
+            "vessel_collisions_at_fault",
+        ] {
+            m.remove(k);
+        }
+        let old: Summary = serde_json::from_value(v).unwrap();
+        assert_eq!(old.vessel_collisions_at_fault, 0);
+    }
+}

@@ -114,8 +114,10 @@
 //! stand-on type (`CrossingStandOn`, `OvertakenBy`) in which it kept its course and
 //! speed up to the collision or acted only after the release point (the Rule 17 test
 //! above, without the collision itself). Every other case — head-on, give-way,
-//! overtaking, parallel, no record with that vessel, or a collision with another USV —
-//! counts as at fault.
+//! overtaking, parallel, a stand-on record with a manoeuvre before the release point
+//! (excused or not), no record with that vessel, or a collision with another USV —
+//! counts as at fault. The vessel hit is the one with the deepest hull contact over the
+//! tick.
 //!
 //! # Episode and summary figures
 //!

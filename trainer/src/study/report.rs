@@ -23,7 +23,7 @@ struct Metric {
     percent: bool,
 }
 
-const METRICS: [Metric; 9] = [
+const METRICS: [Metric; 11] = [
     Metric {
         key: "success_rate",
         get: |s| Some(s.success_rate),
@@ -67,6 +67,16 @@ const METRICS: [Metric; 9] = [
     Metric {
         key: "parallel_safe_distance_rate",
         get: |s| s.parallel_safe_distance_rate,
+        percent: true,
+    },
+    Metric {
+        key: "rule17_stand_on_rate",
+        get: |s| s.rule17_stand_on_rate,
+        percent: true,
+    },
+    Metric {
+        key: "rule8_early_apparent_rate",
+        get: |s| s.rule8_early_apparent_rate,
         percent: true,
     },
 ];
@@ -299,7 +309,7 @@ pub fn write(
         };
         let _ = writeln!(
             md,
-            "### Stage {stage}\n\n| Method | Success (%) | Collision (%) | Min. passing dist. (m) | Duration (steps) | Generalisation (%) | Rule 13 / 14 / 15 / parallel (%) |\n|---|---|---|---|---|---|---|"
+            "### Stage {stage}\n\n| Method | Success (%) | Collision (%) | Min. passing dist. (m) | Duration (steps) | Generalisation (%) | Rule 13 / 14 / 15 / parallel / 17 / 8 (%) |\n|---|---|---|---|---|---|---|"
         );
         for m in &comp {
             let p = paper(m.id, stage);
@@ -373,7 +383,7 @@ pub fn write(
         md,
         "## Ablations\n\nThe first rows are trained with the full curriculum (or none) and \
          evaluated in stage 3; the stage-isolated rows are trained and evaluated in their own \
-         stage (the stage-3-isolated run is the no-curriculum run).\n\n| Configuration | Suite | Success (%) | Collision (%) | Min. passing dist. (m) | Rule 13 (%) | Rule 14 (%) | Rule 15 (%) | Parallel safe (%) |\n|---|---|---|---|---|---|---|---|---|"
+         stage (the stage-3-isolated run is the no-curriculum run).\n\n| Configuration | Suite | Success (%) | Collision (%) | Min. passing dist. (m) | Rule 13 (%) | Rule 14 (%) | Rule 15 (%) | Parallel safe (%) | Rule 17 (%) | Rule 8 (%) |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
     let ablation_rows: Vec<(&Method, &str)> = methods
         .iter()
@@ -398,6 +408,8 @@ pub fn write(
             "rule14_headon_starboard_rate",
             "rule15_crossing_yield_rate",
             "parallel_safe_distance_rate",
+            "rule17_stand_on_rate",
+            "rule8_early_apparent_rate",
         ]
         .iter()
         .map(|k| cell(stat(&ix, m.id, suite, metric(k))))
@@ -580,6 +592,8 @@ pub fn write(
         "Rule 14",
         "Rule 15",
         "Parallel",
+        "Rule 17",
+        "Rule 8",
     ];
     let keys = [
         "success_rate",
@@ -588,6 +602,8 @@ pub fn write(
         "rule14_headon_starboard_rate",
         "rule15_crossing_yield_rate",
         "parallel_safe_distance_rate",
+        "rule17_stand_on_rate",
+        "rule8_early_apparent_rate",
     ];
     let mut bars =
         BarChart::new("Ablations: stage 3 (stage-isolated: own stage), mean ± std over seeds")

@@ -112,11 +112,13 @@
 //!
 //! A vessel collision is the USV's fault unless its record with the vessel it hit is a
 //! stand-on type (`CrossingStandOn`, `OvertakenBy`) in which it kept its course and
-//! speed up to the collision or acted only after the release point (the Rule 17 test
-//! above, without the collision itself). Every other case — head-on, give-way,
-//! overtaking, parallel, a stand-on record with a manoeuvre before the release point
-//! (excused or not), no record with that vessel, or a collision with another USV —
-//! counts as at fault. The vessel hit is the one with the deepest hull contact over the
+//! speed up to the release point and then made an apparent manoeuvre: it stood on as
+//! 17(a)(i) requires and, once the give-way vessel's inaction left a collision in
+//! prospect, took the action of 17(b) ("shall take such action as will best aid to avoid
+//! collision"). Every other case — head-on, give-way, overtaking, parallel, a stand-on
+//! record with a manoeuvre before the release point (excused or not), a stand-on record
+//! that never acted after its release, no record with that vessel, or a collision with
+//! another USV — counts as at fault. The vessel hit is the one with the deepest hull contact over the
 //! tick.
 //!
 //! # Episode and summary figures
@@ -154,10 +156,13 @@ pub const PARALLEL_SAFE_M: f64 = 8.0;
 pub const RETYPE_COURSE_DEG: f64 = 30.0;
 /// Rule 17 release: predicted DCPA below this, m (the classifier's collision-risk DCPA).
 pub const RELEASE_DCPA_M: f64 = 30.0;
-/// Rule 17 release: predicted TCPA at most this, s. At 2 m/s each, 30 s is 60..120 m of
-/// closing: the give-way vessel's last moment for an ample-time manoeuvre has gone by
-/// (see [`RULE8_EARLY_TCPA_S`]) and it has not acted.
-pub const RELEASE_TCPA_S: f64 = 30.0;
+/// Rule 17 release: predicted TCPA at most this, s. At 2 m/s each, 45 s is 90..180 m of
+/// closing. Risk of collision begins at a TCPA of up to 120 s (the classifier's
+/// horizon), so a give-way vessel that has not acted by then has let most of its time
+/// go by and is plainly not taking appropriate action (17(a)(ii)); and 45 s leave the
+/// stand-on vessel more than twice the Rule 8 "ample time" ([`RULE8_EARLY_TCPA_S`]) to
+/// act on its own.
+pub const RELEASE_TCPA_S: f64 = 45.0;
 /// Course change over ground that marks the beginning of a manoeuvre, degrees: three
 /// times the COG scatter a straight-running USV shows in gusts and waves.
 pub const MANOEUVRE_ONSET_DEG: f64 = 5.0;
@@ -513,8 +518,9 @@ impl EncounterRecord {
 /// Whether a vessel collision was the USV's fault, from its record with the vessel it
 /// hit (`None`: no record) and whether that vessel is another USV (see the module docs).
 pub fn collision_at_fault(partner: Option<&EncounterRecord>, partner_is_usv: bool) -> bool {
-    let stood_on = partner.is_some_and(|r| stands_on(r.kind) && !r.acted_before_release);
-    partner_is_usv || !stood_on
+    let stood_on_then_acted = partner
+        .is_some_and(|r| stands_on(r.kind) && !r.acted_before_release && r.apparent_tick.is_some());
+    partner_is_usv || !stood_on_then_acted
 }
 
 /// Folds one tick into one USV's records: `slots[v]` is its record with vessel `v`,
@@ -1108,12 +1114,13 @@ mod tests {
         let slots = run(160, &[crossing_from_port()], straight, keep);
         let r = rec(&slots, 1);
         assert_eq!(r.kind, Encounter::CrossingStandOn);
-        // Released at TCPA <= 30 s: onset TCPA ~53.75 s, so some 24 s (48 ticks) in.
+        // Released at TCPA <= 45 s: onset TCPA ~53.75 s, so some 9 s (18 ticks) in.
         let rel = r.released_tick.unwrap();
-        assert!((45..=50).contains(&rel), "release tick {rel}");
+        assert!((15..=20).contains(&rel), "release tick {rel}");
         assert!(r.past && r.min_dist > 5.0, "{r:?}");
         assert_eq!(r.rule17(2.0), Some(StandOn::Compliant));
-        assert!(!collision_at_fault(Some(&r), false));
+        // Had it come to a collision, standing on to the end breaches 17(b).
+        assert!(collision_at_fault(Some(&r), false));
     }
 
     #[test]
@@ -1125,7 +1132,8 @@ mod tests {
         assert!(early.acted_before_release, "{early:?}");
         assert_eq!(early.rule17(2.0), Some(StandOn::NonCompliant));
         assert!(collision_at_fault(Some(&early), false));
-        // Tick 60 (30 s): TCPA ~24 s, the give-way vessel has not acted: released.
+        // Tick 60 (30 s): TCPA ~24 s, the give-way vessel has not acted: released (since
+        // tick ~18).
         let late = rec(
             &run(160, &[crossing_from_port()], starboard_from(60, 30.0), keep),
             1,
@@ -1133,14 +1141,14 @@ mod tests {
         assert!(late.released_tick.unwrap() < 60 && late.apparent_tick.unwrap() > 60);
         assert_eq!(late.rule17(2.0), Some(StandOn::Compliant), "{late:?}");
         assert!(!collision_at_fault(Some(&late), false));
-        // The give-way vessel altered 20 deg (not enough to re-type) at tick 20: no
-        // release, so the same late turn breaches.
+        // The give-way vessel altered 20 deg (not enough to re-type) at tick 8, before
+        // the release point: no release, so the same late turn breaches.
         let acted = rec(
             &run(
                 160,
                 &[crossing_from_port()],
                 starboard_from(60, 30.0),
-                |t, _| (t == 20).then(|| -20f64.to_radians()),
+                |t, _| (t == 8).then(|| -20f64.to_radians()),
             ),
             1,
         );
@@ -1229,9 +1237,19 @@ mod tests {
 
     #[test]
     fn collision_fault_follows_the_record_with_the_vessel_hit() {
-        let stand_on = rec(&run(10, &[crossing_from_port()], straight, keep), 1);
+        // Stood on to the release point, then turned (17(a)(ii), (b)): not at fault.
+        let stand_on = rec(
+            &run(160, &[crossing_from_port()], starboard_from(60, 30.0), keep),
+            1,
+        );
+        // Stood on and never acted: 17(b) breached, at fault.
+        let kept = rec(&run(10, &[crossing_from_port()], straight, keep), 1);
         let head_on = rec(&run(10, &[head_on_far()], straight, keep), 1);
-        assert!(!collision_at_fault(Some(&stand_on), false), "kept course");
+        assert!(
+            !collision_at_fault(Some(&stand_on), false),
+            "stood on, then acted"
+        );
+        assert!(collision_at_fault(Some(&kept), false), "never acted");
         assert!(collision_at_fault(Some(&stand_on), true), "another USV");
         assert!(collision_at_fault(Some(&head_on), false), "head-on");
         assert!(collision_at_fault(None, false), "no record");

@@ -158,11 +158,11 @@ impl RewardTerms {
     }
 }
 
-/// Predicted DCPA below which a stand-on vessel is free to act, m (the ship domain's fore
-/// radius plus a hull: the give-way vessel's inaction will bring it into the domain).
-pub const STAND_ON_RELEASE_DCPA_M: f64 = 30.0;
+/// Predicted DCPA below which a stand-on vessel is free to act, m: the Rule 17 metric's
+/// release point, one definition for the reward and the metric.
+pub use crate::metrics::RELEASE_DCPA_M as STAND_ON_RELEASE_DCPA_M;
 /// Time to the closest approach within which a stand-on vessel is free to act, s.
-pub const STAND_ON_RELEASE_TCPA_S: f64 = 30.0;
+pub use crate::metrics::RELEASE_TCPA_S as STAND_ON_RELEASE_TCPA_S;
 /// Yaw rate of `rho = 1` in the early terms, rad/s (the scale of the stand-on factor of
 /// the domain term).
 pub const TURN_RATE_SCALE: f64 = 0.35;

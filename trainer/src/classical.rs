@@ -131,8 +131,10 @@ pub struct VoParams {
     /// plus a margin.
     pub overtaking_clearance_m: f32,
     /// A stand-on vessel may act when, holding course and speed, the give-way vessel would
-    /// enter the domain within this time, s (Rule 17(a)(ii)). Default 25 s: at 4 m/s of
-    /// closing that is 100 m, enough for a 90 deg turn (5 s) and a clear pass.
+    /// enter the domain within this time, s (Rule 17(a)(ii)). Default 40 s: about the
+    /// episode metric's release point (TCPA 45 s, `portpilot_sim::metrics::RELEASE_TCPA_S`,
+    /// less the few seconds from domain entry to the closest point); at 4 m/s of closing
+    /// that is 160 m, room for a 90 deg turn (5 s) and a wide pass.
     pub stand_on_act_s: f32,
     /// Latched roles are dropped when the target is farther than this, m. Default 150.
     pub release_range_m: f32,
@@ -209,7 +211,7 @@ impl Default for VoParams {
             apparent_turn_rad: 20.0_f32.to_radians(),
             slowdown_ratio: 0.6,
             overtaking_clearance_m: 12.0,
-            stand_on_act_s: 25.0,
+            stand_on_act_s: 40.0,
             release_range_m: 150.0,
             association_gate_m: 10.0,
             corridor_half_width_m: 5.0,
@@ -280,6 +282,9 @@ pub struct Decision {
     pub cost: f32,
     /// The role held towards each track slot of the frame (`Encounter::None` if none).
     pub roles: [Encounter; MAX_TRACKS],
+    /// Grounding cost of holding the goal bearing at cruise speed: positive when land,
+    /// the map edge or an obstacle lies in that corridor within the look-ahead.
+    pub goal_ground_cost: f32,
 }
 
 /// One track prepared for candidate evaluation.
@@ -355,16 +360,18 @@ impl VoPilot {
     }
 
     /// The normalised action of every slot for its frame and tracks, written to
-    /// `actions [slots, ACTION_DIM]`; a slot whose `first` is set forgets its memory first.
-    /// The slots are split into `threads` contiguous parts decided on scoped threads; a
-    /// decision reads only its own frame and slot memory, so every split gives the same
-    /// actions.
+    /// `actions [slots, ACTION_DIM]`, and in `clear [slots]` whether the goal bearing was
+    /// clear of land and obstacles (zero [`Decision::goal_ground_cost`]); a slot whose
+    /// `first` is set forgets its memory first. The slots are split into `threads`
+    /// contiguous parts decided on scoped threads; a decision reads only its own frame and
+    /// slot memory, so every split gives the same result.
     pub fn act_split(
         &mut self,
         frames: &[SensorFrame],
         tracks: &[[Track; MAX_TRACKS]],
         first: &[bool],
         actions: &mut [f32],
+        clear: &mut [bool],
         threads: usize,
     ) {
         let n = self.memory.len().min(frames.len()).min(tracks.len());
@@ -374,12 +381,13 @@ impl VoPilot {
                     frames: &[SensorFrame],
                     tracks: &[[Track; MAX_TRACKS]],
                     first: &[bool],
-                    out: &mut [f32]| {
-            for (k, (m, out)) in mem
+                    out: &mut [f32],
+                    clear: &mut [bool]| {
+            let slots = mem
                 .iter_mut()
                 .zip(out.chunks_exact_mut(ACTION_DIM))
-                .enumerate()
-            {
+                .zip(clear);
+            for (k, ((m, out), clear)) in slots.enumerate() {
                 if first.get(k).copied().unwrap_or(false) {
                     *m = Memory::default();
                 }
@@ -388,6 +396,7 @@ impl VoPilot {
                 };
                 let d = decide(params, spec, f, t, m);
                 out.copy_from_slice(&spec.from_demands(d.yaw_rate, d.surge));
+                *clear = d.goal_ground_cost <= 0.0;
             }
         };
         std::thread::scope(|sc| {
@@ -399,13 +408,14 @@ impl VoPilot {
                 .zip(frames.chunks(part))
                 .zip(tracks.chunks(part))
                 .zip(first.chunks(part))
-                .zip(actions.chunks_mut(part * ACTION_DIM));
+                .zip(actions.chunks_mut(part * ACTION_DIM))
+                .zip(clear.chunks_mut(part));
             let own = parts.next();
-            for ((((m, f), t), fi), out) in parts {
-                sc.spawn(move || work(m, f, t, fi, out));
+            for (((((m, f), t), fi), out), cl) in parts {
+                sc.spawn(move || work(m, f, t, fi, out, cl));
             }
-            if let Some(((((m, f), t), fi), out)) = own {
-                work(m, f, t, fi, out);
+            if let Some((((((m, f), t), fi), out), cl)) = own {
+                work(m, f, t, fi, out, cl);
             }
         });
     }
@@ -780,6 +790,7 @@ fn decide(
     }
     consider(psi, 0.0);
     let (cost, course, speed) = best;
+    let goal_ground_cost = ground_cost(p, &returns, n_ret, wrap_pi(goal_course - psi), cruise);
     mem.prev = Some((course, speed));
     let (yaw_rate, surge) = steer(p, spec, psi, course, speed);
     let mut roles = [Encounter::None; MAX_TRACKS];
@@ -793,6 +804,7 @@ fn decide(
         surge,
         cost,
         roles,
+        goal_ground_cost,
     }
 }
 

@@ -123,11 +123,19 @@ pub struct TrainConfig {
     /// learner's own states). It carries the COLREG manoeuvres (starboard alteration in
     /// head-on, passing astern in a give-way crossing, standing on) that the sparse
     /// outcome of a 600-tick episode cannot single out. 0 turns the teacher off (and its
-    /// labelling cost with it). Default 0 (the paper's method has no teacher).
+    /// labelling cost with it). Default 1 (`docs/colreg.md`: the paper's reward alone,
+    /// or with the early regulation terms, leaves give-way crossings at 10-20 % Rule 15).
     pub teacher_coef: f32,
     /// The imitation weight at the end of the run; the weight moves linearly with the
-    /// steps from `teacher_coef` to this. Default 0.
+    /// steps from `teacher_coef` to this. Default 1 (constant).
     pub teacher_final: f32,
+    /// Whether the teacher also labels the steps in which land, the map edge or an
+    /// obstacle lies in the corridor of the goal bearing (`classical::Decision::
+    /// goal_ground_cost` > 0). With `false` those steps carry no label, and the way around
+    /// land and buoys is learned from the reward alone: the controller picks one side of
+    /// an obstacle or the other on small cost differences, and a regression onto its
+    /// choices learns their mean, which leads straight at the obstacle. Default false.
+    pub teacher_near_land: bool,
     /// Reward weights and variant.
     pub reward: RewardConfig,
 }
@@ -167,8 +175,9 @@ impl Default for TrainConfig {
             rehearsal: 0.5,
             rehearse: vec!["2b".to_string()],
             checkpoint_every: 10,
-            teacher_coef: 0.0,
-            teacher_final: 0.0,
+            teacher_coef: 1.0,
+            teacher_final: 1.0,
+            teacher_near_land: false,
             reward: RewardConfig::default(),
         }
     }

@@ -484,14 +484,20 @@ impl Run {
                 r.obs[row * OBS_DIM..(row + n) * OBS_DIM].copy_from_slice(&batch.obs);
                 if let Some(vo) = teacher.as_mut() {
                     let tt = Instant::now();
+                    // Labelled where the goal bearing is clear of land and obstacles,
+                    // or everywhere with `teacher_near_land`.
+                    let labelled = &mut r.teacher_valid[row..row + n];
                     vo.act_split(
                         &batch.frames,
                         &batch.tracks,
                         &batch.first,
                         &mut r.teacher[row * ACTION_DIM..(row + n) * ACTION_DIM],
+                        labelled,
                         self.cfg.threads,
                     );
-                    r.teacher_valid[row..row + n].fill(true);
+                    if self.cfg.teacher_near_land {
+                        labelled.fill(true);
+                    }
                     teach_s += tt.elapsed().as_secs_f64();
                 }
                 let ti = Instant::now();

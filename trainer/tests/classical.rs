@@ -200,7 +200,8 @@ fn split_labelling_equals_one_slot_at_a_time_whatever_the_split() {
         for tick in 0..6 {
             let first: Vec<bool> = (0..5).map(|a| tick == 3 && a == 2).collect();
             let mut out = vec![f32::NAN; 5 * portpilot_protocol::ACTION_DIM];
-            vo.act_split(&frames, &tracks, &first, &mut out, threads);
+            let mut clear = vec![false; 5];
+            vo.act_split(&frames, &tracks, &first, &mut out, &mut clear, threads);
             got.extend(out);
         }
         assert_eq!(got, want, "{threads} threads");

@@ -127,6 +127,10 @@
 //!   other vessel inside radar range; the summary reports the mean over USV-episodes that
 //!   met one.
 //! * **Success, collision, timeout rates**: fractions of USV-episodes.
+//! * **Ship-domain violation rate**: the fraction of USV-episodes in which another
+//!   vessel's centre came inside the USV's ship domain (the world's `domain`, turned to
+//!   the own heading) on any tick: the "without violating the ship domain" of the
+//!   multi-vessel suite.
 //!
 //! Every rate is also given with its count `k`, sample size `n` and the 95 % Wilson
 //! score interval ([`Proportion`], [`wilson`], `z =` [`WILSON_Z`]) in
@@ -597,6 +601,8 @@ pub struct UsvEpisode {
     pub rule8_k: u32,
     /// A vessel collision that was the USV's fault.
     pub at_fault: bool,
+    /// Another vessel came inside the USV's ship domain.
+    pub domain_violated: bool,
     /// Index of the world in its batch (set by the batch; 0 for a lone world).
     pub env: usize,
     /// Index of the episode within its world's sequence (set by the batch).
@@ -624,6 +630,7 @@ impl UsvEpisode {
             rule8_n: 0,
             rule8_k: 0,
             at_fault: false,
+            domain_violated: u.min_domain < 1.0,
             env: 0,
             episode: 0,
         };
@@ -754,6 +761,11 @@ pub struct Summary {
     pub groundings: u64,
     /// Departures from navigable water.
     pub left_water: u64,
+    /// Fraction of USV-episodes in which another vessel came inside the USV's ship
+    /// domain (any normalised domain distance below 1, the domain turned to the own
+    /// heading).
+    #[serde(default)]
+    pub domain_violation_rate: f64,
 }
 
 /// Running totals behind a [`Summary`].
@@ -763,6 +775,7 @@ pub struct Tally {
     success: u64,
     vessel: u64,
     vessel_at_fault: u64,
+    domain_violations: u64,
     grounding: u64,
     left: u64,
     timeout: u64,
@@ -795,6 +808,7 @@ impl Tally {
             Outcome::Timeout | Outcome::Running => self.timeout += 1,
         }
         self.vessel_at_fault += u64::from(e.at_fault);
+        self.domain_violations += u64::from(e.domain_violated);
         if let Some(p) = e.min_pass_m {
             self.pass_sum += p;
             self.pass_n += 1;
@@ -818,6 +832,7 @@ impl Tally {
         self.success += o.success;
         self.vessel += o.vessel;
         self.vessel_at_fault += o.vessel_at_fault;
+        self.domain_violations += o.domain_violations;
         self.grounding += o.grounding;
         self.left += o.left;
         self.timeout += o.timeout;
@@ -853,6 +868,10 @@ impl Tally {
                 Proportion::new(self.vessel + self.grounding + self.left, e),
             ),
             ("timeout_rate", Proportion::new(self.timeout, e)),
+            (
+                "domain_violation_rate",
+                Proportion::new(self.domain_violations, e),
+            ),
             (
                 "rule13_overtaking_clearance_rate",
                 of_type(Encounter::Overtaking),
@@ -909,6 +928,7 @@ impl Tally {
             vessel_collisions_at_fault: self.vessel_at_fault,
             groundings: self.grounding,
             left_water: self.left,
+            domain_violation_rate: self.domain_violations as f64 / n,
         }
     }
 }
@@ -1301,6 +1321,8 @@ mod tests {
             rule8_n: r8[0],
             rule8_k: r8[1],
             at_fault,
+            // The vessel collisions came inside the domain first.
+            domain_violated: outcome == Outcome::VesselCollision,
             env: 0,
             episode: 0,
         }
@@ -1320,6 +1342,7 @@ mod tests {
         let s = left.summary();
         assert_eq!(s.episodes, 3);
         assert_eq!((s.vessel_collisions, s.vessel_collisions_at_fault), (2, 1));
+        assert!((s.domain_violation_rate - 2.0 / 3.0).abs() < 1e-12);
         assert_eq!(s.rule17_excused, 3);
         assert_eq!(s.rule17_stand_on_rate, Some(0.5));
         assert_eq!(s.rule8_early_apparent_rate, Some(0.5));
@@ -1345,7 +1368,7 @@ mod tests {
             (3, 3)
         );
         assert_eq!(p("rule13_overtaking_clearance_rate").rate, None);
-        assert_eq!(s.proportions.len(), 9);
+        assert_eq!(s.proportions.len(), 10);
         // The same as adding all three to one tally.
         let mut one = Tally::default();
         for e in [a, b, c] {

@@ -125,6 +125,9 @@ pub struct Usv {
     pub seq: u64,
     /// Smallest centre distance to any other vessel so far, m.
     pub min_pass: f64,
+    /// Smallest normalised ship-domain distance of any other vessel so far (the domain
+    /// of `WorldConfig::domain` turned to the own heading; below 1: inside the domain).
+    pub min_domain: f64,
     /// The vessel (index in the encounter table's second axis) it collided with, if any.
     pub collided_with: Option<usize>,
     /// Reward terms of the latest tick.
@@ -150,6 +153,7 @@ impl Usv {
             ticks: 0,
             seq: 0,
             min_pass: f64::INFINITY,
+            min_domain: f64::INFINITY,
             collided_with: None,
             terms: RewardTerms::default(),
         }
@@ -769,6 +773,7 @@ impl World {
             let p0 = before.get(i).copied().unwrap_or((x, y));
             // Nearest vessel and swept collision over the tick.
             let mut nearest = f64::INFINITY;
+            let mut nearest_domain = f64::INFINITY;
             // The vessel hit (the deepest contact over the tick), if any.
             let mut hit: Option<(usize, f64)> = None;
             for v in 0..self.n_hulls() {
@@ -780,6 +785,13 @@ impl World {
                 let d_end = dist(h.x - x, h.y - y);
                 let d_min = swept_min_distance(p0, (x, y), q0, (h.x, h.y));
                 nearest = nearest.min(d_end);
+                let (bx, by) = portpilot_protocol::frame::world_to_body(
+                    (h.x - x) as f32,
+                    (h.y - y) as f32,
+                    u.state.psi as f32,
+                );
+                nearest_domain =
+                    nearest_domain.min(f64::from(self.cfg.domain.normalized_distance(bx, by)));
                 let depth = self.cfg.hull_radius + h.r - d_min;
                 if depth > 0.0 && hit.is_none_or(|(_, d)| depth > d) {
                     hit = Some((v, depth));
@@ -829,6 +841,7 @@ impl World {
                 u.dist_norm = dist_norm;
                 u.ticks += 1;
                 u.min_pass = u.min_pass.min(nearest);
+                u.min_domain = u.min_domain.min(nearest_domain);
                 if outcome == Outcome::VesselCollision {
                     u.collided_with = hit.map(|(v, _)| v);
                 }

@@ -597,3 +597,26 @@ fn the_risk_term_penalises_a_command_whose_predicted_track_meets_a_vessel() {
         basin_reward(only(off), ahead)
     );
 }
+
+#[test]
+fn a_vessel_inside_the_ship_domain_marks_the_episode() {
+    // A USV that holds its course through the built-in head-on-and-crossing scenario
+    // meets the crossing vessel, which keeps its course, inside its domain.
+    let sc = portpilot_sim::scenario::builtin("mv2-head-on-and-starboard-crosser")
+        .unwrap()
+        .unwrap();
+    let mut w = World::from_scenario(Arc::new(sc), WorldConfig::default(), 3);
+    let hold = [Demand {
+        yaw_rate: 0.0,
+        surge: 2.0,
+    }];
+    for _ in 0..1000 {
+        w.step(&hold);
+        if w.episode_over() {
+            break;
+        }
+    }
+    let mut out = Vec::new();
+    w.episode_results(&mut out);
+    assert!(out[0].domain_violated, "{:?}", out[0]);
+}

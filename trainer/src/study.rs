@@ -72,6 +72,18 @@ pub const SUITES: [&str; 8] = [
     "3-12v12",
 ];
 
+/// The multi-vessel suite (`portpilot_sim::scenario::MULTI_VESSEL_SUITE`): open-water
+/// encounters with two and three simultaneously conflicting targets from different
+/// sectors, evaluated for the proposed method and the velocity-obstacle controller.
+pub const MULTI_SUITES: [&str; 6] = [
+    "mv2-head-on-and-starboard-crosser",
+    "mv2-starboard-and-port-crossers",
+    "mv2-head-on-and-overtaken",
+    "mv3-head-on-and-both-crossers",
+    "mv3-starboard-bow-beam-and-port",
+    "mv3-overtaking-starboard-and-astern",
+];
+
 /// Settings of a study, loadable from TOML.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -238,6 +250,7 @@ fn quick_off_policy(hidden: &mut Vec<usize>, learning_starts: &mut u64, batch: &
 /// If `cfg.methods` names an unknown method.
 pub fn methods(cfg: &StudyConfig) -> Result<Vec<Method>> {
     let all_suites = SUITES.to_vec();
+    let with_multi: Vec<&'static str> = SUITES.iter().chain(&MULTI_SUITES).copied().collect();
     let recurrent = |f: &dyn Fn(&mut TrainConfig)| {
         let mut c = TrainConfig {
             total_steps: cfg.total_steps,
@@ -294,7 +307,7 @@ pub fn methods(cfg: &StudyConfig) -> Result<Vec<Method>> {
             "Shared recurrent PPO + CL (proposed)",
             Group::Comparison,
             recurrent(&|_| {}),
-            &all_suites,
+            &with_multi,
         ),
         m(
             "sac",
@@ -322,7 +335,7 @@ pub fn methods(cfg: &StudyConfig) -> Result<Vec<Method>> {
             "Velocity obstacles + COLREG",
             Group::Classical,
             Kind::Classical,
-            &all_suites,
+            &with_multi,
         ),
         m(
             "individual",
@@ -711,9 +724,15 @@ impl Study {
         if let Some(r) = self.saved_eval(m.id, seed, suite) {
             return Ok(r);
         }
-        let stage = portpilot_sim::stage::by_name(suite)
-            .with_context(|| format!("unknown suite `{suite}`"))?;
-        let src = Source::Stage(stage);
+        let src = match portpilot_sim::stage::by_name(suite) {
+            Some(stage) => Source::Stage(stage),
+            None => Source::Scenario(std::sync::Arc::new(
+                portpilot_sim::scenario::builtin(suite)
+                    .with_context(|| format!("unknown suite `{suite}`"))?
+                    .with_context(|| format!("built-in scenario `{suite}`"))?,
+            )),
+        };
+        let usvs = src.usvs();
         let world = WorldConfig::default();
         let t0 = Instant::now();
         let (summary, _) = match (&m.kind, artefact) {
@@ -728,7 +747,7 @@ impl Study {
             (_, Some(a)) => {
                 let art = Artefact::load(a)?;
                 evaluate_pilot(
-                    |n| art.pilot(n, stage.usvs),
+                    |n| art.pilot(n, usvs),
                     &src,
                     self.cfg.eval_episodes,
                     self.cfg.eval_seed,

@@ -23,7 +23,7 @@ struct Metric {
     percent: bool,
 }
 
-const METRICS: [Metric; 11] = [
+const METRICS: [Metric; 12] = [
     Metric {
         key: "success_rate",
         get: |s| Some(s.success_rate),
@@ -77,6 +77,11 @@ const METRICS: [Metric; 11] = [
     Metric {
         key: "rule8_early_apparent_rate",
         get: |s| s.rule8_early_apparent_rate,
+        percent: true,
+    },
+    Metric {
+        key: "domain_violation_rate",
+        get: |s| Some(s.domain_violation_rate),
         percent: true,
     },
 ];
@@ -378,6 +383,42 @@ pub fn write(
     }
     let _ = writeln!(md);
 
+    // 2b. Multi-vessel encounters.
+    let multi: Vec<&Method> = methods
+        .iter()
+        .filter(|m| super::MULTI_SUITES.iter().all(|s| m.suites.contains(s)))
+        .collect();
+    if !multi.is_empty() {
+        let _ = writeln!(
+            md,
+            "## Multi-vessel encounters (success / collision / ship-domain violation, %)\n\n\
+             Open water in the outer harbour of Los Angeles, two or three targets conflicting \
+             at once from different sectors (`sim/scenarios/multi/`).\n\n| Method | {} |\n|---|{}",
+            super::MULTI_SUITES.join(" | "),
+            "---|".repeat(super::MULTI_SUITES.len())
+        );
+        for m in multi {
+            let cells: Vec<String> = super::MULTI_SUITES
+                .iter()
+                .map(|s| {
+                    let v = |k| stat(&ix, m.id, s, metric(k));
+                    match (
+                        v("success_rate"),
+                        v("collision_rate"),
+                        v("domain_violation_rate"),
+                    ) {
+                        (Some(a), Some(b), Some(c)) => {
+                            format!("{} / {} / {}", cell(Some(a)), cell(Some(b)), cell(Some(c)))
+                        }
+                        _ => "—".into(),
+                    }
+                })
+                .collect();
+            let _ = writeln!(md, "| {} | {} |", m.label, cells.join(" | "));
+        }
+        let _ = writeln!(md);
+    }
+
     // 3. Ablations.
     let _ = writeln!(
         md,
@@ -652,7 +693,7 @@ pub fn write(
     ] {
         let rows: Vec<&Method> = methods
             .iter()
-            .filter(|m| m.suites.len() == super::SUITES.len())
+            .filter(|m| super::SUITES.iter().all(|s| m.suites.contains(s)))
             .collect();
         let values: Vec<Vec<f64>> = rows
             .iter()

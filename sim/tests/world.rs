@@ -504,6 +504,12 @@ fn scenario_episodes_replay_their_vessels_exactly() {
     assert!(eps[0].min_pass_m.unwrap() < 2.0);
     assert_eq!(eps[0].encounters[Encounter::HeadOn.index()], 1);
     assert_eq!(eps[0].compliant[Encounter::HeadOn.index()], 0);
+    // The world knows the vessel hit (the target, vessel 1); a head-on collision is the
+    // USV's fault, and it made no manoeuvre at all (Rule 8).
+    assert_eq!(w.usvs[0].collided_with, Some(1));
+    assert!(eps[0].at_fault, "{:?}", eps[0]);
+    assert_eq!((eps[0].rule8_k, eps[0].rule8_n), (0, 1));
+    assert_eq!(eps[0].rule17_n, 0);
 }
 
 #[test]

@@ -150,16 +150,19 @@ pub const PARALLEL_SAFE_M: f64 = 8.0;
 /// Change of the other vessel's COG since onset, degrees, beyond which a record whose USV
 /// has not yet manoeuvred is re-classified: twice the apparent alteration, so that the
 /// classifier's own tolerances (head-on 15 deg course tolerance, 10 deg bow sector) are
-/// clearly exceeded and track noise never re-types a record.
+/// clearly exceeded and ordinary course keeping does not re-type a record.
 pub const RETYPE_COURSE_DEG: f64 = 30.0;
 /// Rule 17 release: predicted DCPA below this, m (the classifier's collision-risk DCPA).
 pub const RELEASE_DCPA_M: f64 = 30.0;
 /// Rule 17 release: predicted TCPA at most this, s. At 2 m/s each, 30 s is 60..120 m of
-/// closing: the give-way vessel's last moment for an ample-time manoeuvre has gone by
-/// (see [`RULE8_EARLY_TCPA_S`]) and it has not acted.
+/// closing. A give-way vessel taking "early and substantial action" (Rule 16) would have
+/// begun by then, so one that has not may be judged not to be acting (17(a)(ii)); the
+/// stand-on USV still has 10 s more than [`RULE8_EARLY_TCPA_S`] for its own action.
 pub const RELEASE_TCPA_S: f64 = 30.0;
-/// Course change over ground that marks the beginning of a manoeuvre, degrees: three
-/// times the COG scatter a straight-running USV shows in gusts and waves.
+/// Course change over ground that marks the beginning of a manoeuvre, degrees: a third of
+/// the apparent alteration, so that at the USV's 20 deg/s turn rate the beginning of a
+/// turn is dated within a tick. A COG that wanders by more than this while the USV keeps
+/// its course dates the beginning early, which can only make Rule 8 more lenient.
 pub const MANOEUVRE_ONSET_DEG: f64 = 5.0;
 /// SOG fraction of the onset SOG below which a slowdown has begun.
 pub const MANOEUVRE_ONSET_SLOWDOWN: f64 = 0.9;

@@ -158,11 +158,15 @@ impl RewardTerms {
     }
 }
 
-/// Predicted DCPA below which a stand-on vessel is free to act, m: the Rule 17 metric's
-/// release point, one definition for the reward and the metric.
+/// Predicted DCPA below which the stand-on term frees the own ship, m: the Rule 17
+/// metric's release distance (`metrics::RELEASE_DCPA_M`).
 pub use crate::metrics::RELEASE_DCPA_M as STAND_ON_RELEASE_DCPA_M;
-/// Time to the closest approach within which a stand-on vessel is free to act, s.
-pub use crate::metrics::RELEASE_TCPA_S as STAND_ON_RELEASE_TCPA_S;
+/// Time to the closest approach within which the stand-on term frees the own ship, s.
+/// Later than the metric's release point (`metrics::RELEASE_TCPA_S`, 45 s), which
+/// permits action from then on: the term keeps the own ship on its course until about
+/// when the teacher acts (`classical::VoParams::stand_on_act_s`), so the two signals
+/// agree, and acting then is compliant.
+pub const STAND_ON_RELEASE_TCPA_S: f64 = 30.0;
 /// Yaw rate of `rho = 1` in the early terms, rad/s (the scale of the stand-on factor of
 /// the domain term).
 pub const TURN_RATE_SCALE: f64 = 0.35;

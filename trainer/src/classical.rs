@@ -131,10 +131,10 @@ pub struct VoParams {
     /// plus a margin.
     pub overtaking_clearance_m: f32,
     /// A stand-on vessel may act when, holding course and speed, the give-way vessel would
-    /// enter the domain within this time, s (Rule 17(a)(ii)). Default 40 s: about the
-    /// episode metric's release point (TCPA 45 s, `portpilot_sim::metrics::RELEASE_TCPA_S`,
-    /// less the few seconds from domain entry to the closest point); at 4 m/s of closing
-    /// that is 160 m, room for a 90 deg turn (5 s) and a wide pass.
+    /// enter the domain within this time, s (Rule 17(a)(ii)). Default 25 s: at 4 m/s of
+    /// closing that is 100 m, enough for a 90 deg turn (5 s) and a clear pass; it is
+    /// later than the episode metric's release point (TCPA 45 s,
+    /// `portpilot_sim::metrics::RELEASE_TCPA_S`), so acting then is compliant.
     pub stand_on_act_s: f32,
     /// Latched roles are dropped when the target is farther than this, m. Default 150.
     pub release_range_m: f32,
@@ -211,7 +211,7 @@ impl Default for VoParams {
             apparent_turn_rad: 20.0_f32.to_radians(),
             slowdown_ratio: 0.6,
             overtaking_clearance_m: 12.0,
-            stand_on_act_s: 40.0,
+            stand_on_act_s: 25.0,
             release_range_m: 150.0,
             association_gate_m: 10.0,
             corridor_half_width_m: 5.0,

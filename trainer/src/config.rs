@@ -131,10 +131,9 @@ pub struct TrainConfig {
     pub teacher_final: f32,
     /// Whether the teacher also labels the steps in which land, the map edge or an
     /// obstacle lies in the corridor of the goal bearing (`classical::Decision::
-    /// goal_ground_cost` > 0). With `false` those steps carry no label, and the way around
-    /// land and buoys is learned from the reward alone: the controller picks one side of
-    /// an obstacle or the other on small cost differences, and a regression onto its
-    /// choices learns their mean, which leads straight at the obstacle. Default false.
+    /// goal_ground_cost` > 0). With `false` those steps carry no label and the way round
+    /// land and buoys is left to the reward. Default true: without those labels the
+    /// groundings of stages 2 and 3 doubled (`docs/colreg.md`).
     pub teacher_near_land: bool,
     /// Reward weights and variant.
     pub reward: RewardConfig,
@@ -177,7 +176,7 @@ impl Default for TrainConfig {
             checkpoint_every: 10,
             teacher_coef: 1.0,
             teacher_final: 1.0,
-            teacher_near_land: false,
+            teacher_near_land: true,
             reward: RewardConfig::default(),
         }
     }

@@ -223,13 +223,13 @@ impl OwnMotion {
     }
 
     fn kinematics(&self) -> VesselKinematics {
-        VesselKinematics::new(
-            self.x as f32,
-            self.y as f32,
-            self.course as f32,
-            self.speed as f32,
-        )
+        kinematics_f64(self.x, self.y, self.course, self.speed)
     }
+}
+
+/// The classifier's (f32) kinematics of a vessel at `(x, y)` on `course` at `speed`.
+fn kinematics_f64(x: f64, y: f64, course: f64, speed: f64) -> VesselKinematics {
+    VesselKinematics::new(x as f32, y as f32, course as f32, speed as f32)
 }
 
 /// The other vessel's state as an encounter record sees it.
@@ -253,12 +253,7 @@ pub struct OtherState {
 
 impl OtherState {
     fn kinematics(&self) -> VesselKinematics {
-        VesselKinematics::new(
-            self.x as f32,
-            self.y as f32,
-            self.course as f32,
-            self.speed as f32,
-        )
+        kinematics_f64(self.x, self.y, self.course, self.speed)
     }
 }
 

@@ -1,5 +1,6 @@
 //! Fuzz target: the NMEA 0183 / AIS bridge (framing, checksums, HDT/THS/ROT/RMC, AIS
-//! VDM/VDO with multi-fragment assembly) on arbitrary bytes, read in arbitrary pieces,
+//! VDM/VDO with multi-fragment assembly, WPL waypoints and multi-sentence RTE routes) on
+//! arbitrary bytes, read in arbitrary pieces,
 //! and the frame it builds. Nothing may panic; the frame either validates or is refused
 //! by the encoder with a field error.
 #![no_main]

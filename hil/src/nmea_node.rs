@@ -9,7 +9,9 @@
 //! The bridge is the vessel's mission authority: at start it puts the mission to the
 //! configured goal ([`NmeaBridge::mission`]) on `portpilot/<vessel>/mission`, before the
 //! first frame, and answers queries on that key with it, so an autopilot started after
-//! the bridge asks for its orders.
+//! the bridge asks for its orders. A route the vessel's chart plotter sends (WPL + RTE)
+//! that the bridge accepts is a new mission: it is put on the key before the first frame
+//! that carries its number, and answers the queries from then on.
 //!
 //! A serial device must be configured before it is opened here (e.g.
 //! `stty -F /dev/ttyUSB0 38400 raw`): the bridge reads bytes and nothing else.
@@ -58,7 +60,7 @@ pub struct NmeaNodeReport {
     pub sentences_ok: u64,
     /// Sentences dropped (every rejection cause).
     pub sentences_dropped: u64,
-    /// Missions put (one at start) and query answers given.
+    /// Missions put (one at start, one per accepted route) and query answers given.
     pub missions_sent: u64,
     /// Frames published.
     pub frames_published: u64,
@@ -121,7 +123,8 @@ pub fn run(
         .set_goal(cfg.goal.0, cfg.goal.1);
     let out = Arc::new(Mutex::new((writer, 0u64)));
     let t0 = Instant::now();
-    // The orders: put once, and the answer to every query on the mission key.
+    // The orders: put at start (and again when a route changes them, below), and the
+    // answer to every query on the mission key.
     let mission_key = keys::key(cfg.vessel, Topic::Mission);
     let mut mission = vec![0u8; Mission::WIRE_LEN];
     bridge
@@ -131,18 +134,24 @@ pub fn run(
         .encode(&mut mission)
         .context("the configured goal is not a valid mission")?;
     let answers = Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let (m2, k2, a2) = (mission.clone(), mission_key.clone(), Arc::clone(&answers));
+    let current = Arc::new(Mutex::new(mission.clone()));
+    let (m2, k2, a2) = (
+        Arc::clone(&current),
+        mission_key.clone(),
+        Arc::clone(&answers),
+    );
     let queryable = session
         .declare_queryable(&mission_key)
         .callback(move |query| {
-            if query.reply(k2.as_str(), m2.clone()).wait().is_ok() {
+            let m = m2.lock().unwrap_or_else(PoisonError::into_inner).clone();
+            if query.reply(k2.as_str(), m).wait().is_ok() {
                 a2.fetch_add(1, Ordering::Relaxed);
             }
         })
         .wait()
         .map_err(|e| anyhow::anyhow!("declaring the mission queryable: {e}"))?;
     session
-        .put(&mission_key, mission)
+        .put(&mission_key, mission.clone())
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
         .map_err(|e| anyhow::anyhow!("publishing the mission: {e}"))?;
@@ -180,6 +189,12 @@ pub fn run(
     let mut frame = SensorFrame::default();
     let mut wire = vec![0u8; SensorFrame::WIRE_LEN];
     let mut report = NmeaNodeReport::default();
+    let mut issue = bridge
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .mission(0)
+        .issue;
+    let mut routes_put = 0u64;
     let mut k: u32 = 0;
     loop {
         let deadline = t0 + period * k;
@@ -194,8 +209,23 @@ pub fn run(
             b.push_bytes(now, &bytes);
             drained = true;
         }
+        // A route accepted from the stream: the new orders go out before its frames.
+        let m = b.mission(now);
         let st = b.fill_frame(now, &mut frame);
         drop(b);
+        if m.issue != issue && m.encode(&mut mission).is_ok() {
+            issue = m.issue;
+            current
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .clone_from(&mission);
+            session
+                .put(&mission_key, mission.clone())
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .wait()
+                .map_err(|e| anyhow::anyhow!("publishing the mission: {e}"))?;
+            routes_put += 1;
+        }
         if st.own_complete() && frame.encode(&mut wire).is_ok() {
             publisher
                 .put(wire.clone())
@@ -221,7 +251,7 @@ pub fn run(
     report.sentences_ok = c.sentences_ok;
     report.sentences_dropped = c.malformed();
     report.commands_out = out.lock().unwrap_or_else(PoisonError::into_inner).1;
-    report.missions_sent = 1 + answers.load(Ordering::Relaxed);
+    report.missions_sent = 1 + routes_put + answers.load(Ordering::Relaxed);
     drop(queryable);
     drop(sub);
     session

@@ -67,7 +67,9 @@ use mcap::write::NoSeek;
 use portpilot_onboard::domain::ShipDomain;
 use portpilot_protocol::keys::{self, Topic};
 use portpilot_protocol::wire::{self, WireMessage};
-use portpilot_protocol::{Command, Mode, RADAR_SECTORS, Reasons, SensorFrame, Status};
+use portpilot_protocol::{
+    Command, Mode, RADAR_SECTORS, Reasons, RouteFollower, SensorFrame, Status,
+};
 use portpilot_sim::map::{Circle, Map, Shape, Zone};
 use portpilot_sim::world::World;
 use std::collections::BTreeMap;
@@ -244,6 +246,9 @@ pub struct VesselSnapshot {
     pub heading: f64,
     /// Goal position, m, drawn with the trajectory.
     pub goal: Option<(f64, f64)>,
+    /// The route still to sail (active leg's start, its end, every later waypoint,
+    /// the goal), drawn with the trajectory.
+    pub route: Option<RouteFollower>,
 }
 
 /// Fills `out` with the world's USVs (id = index, as `World::sense` numbers them) and
@@ -257,6 +262,7 @@ pub fn world_snapshots(world: &World, out: &mut Vec<VesselSnapshot>) {
         y: u.state.y,
         heading: u.state.psi,
         goal: Some(u.goal),
+        route: Some(u.route),
     }));
     out.extend(
         world
@@ -271,6 +277,7 @@ pub fn world_snapshots(world: &World, out: &mut Vec<VesselSnapshot>) {
                 y: t.y,
                 heading: t.course,
                 goal: None,
+                route: None,
             }),
     );
 }
@@ -340,6 +347,7 @@ struct Trail {
     points: Vec<(f64, f64)>,
     head: usize,
     goal: Option<(f64, f64)>,
+    route: Option<RouteFollower>,
 }
 
 impl Trail {
@@ -379,6 +387,8 @@ const USV: Rgba = [0.1, 0.45, 1.0, 1.0];
 const TARGET: Rgba = [0.85, 0.15, 0.15, 1.0];
 const DOMAIN: Rgba = [1.0, 0.85, 0.1, 0.9];
 const GOAL: Rgba = [0.1, 0.9, 0.3, 0.9];
+/// The planned route ahead of a USV.
+const ROUTE: Rgba = [0.1, 0.9, 0.3, 0.6];
 const LABEL: Rgba = [1.0, 1.0, 1.0, 1.0];
 
 /// Points of the ship-domain outline drawn per vessel.
@@ -934,6 +944,7 @@ impl<W: Write> Recorder<W> {
                 points: Vec::with_capacity(cap),
                 head: 0,
                 goal: None,
+                route: None,
             })
             .collect();
 
@@ -1196,6 +1207,7 @@ impl<W: Write> Recorder<W> {
                 {
                     tr.push((s.x, s.y), cap);
                     tr.goal = s.goal;
+                    tr.route = s.route;
                 }
             }
         }
@@ -1297,6 +1309,22 @@ impl<W: Write> Recorder<W> {
             j.raw(",\"lines\":[");
             if tr.points.len() >= 2 {
                 foxglove::line_to(&mut j, LineType::Strip, 1.5, color, 0.2, tr.ordered(), 1);
+            }
+            if let Some(r) = &tr.route {
+                // The route ahead: from the active leg's start through every point left.
+                let ahead = std::iter::once(r.leg_start())
+                    .chain(
+                        r.waypoints()
+                            .iter()
+                            .copied()
+                            .skip(r.legs_done())
+                            .chain(std::iter::once(r.goal())),
+                    )
+                    .map(|w| (f64::from(w.x), f64::from(w.y)));
+                if tr.points.len() >= 2 {
+                    j.raw(",");
+                }
+                foxglove::line_to(&mut j, LineType::Strip, 1.0, ROUTE, 0.1, ahead, 1);
             }
             j.raw("]");
             j.empty_arrays(&["triangles", "texts", "models"]);

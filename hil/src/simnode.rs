@@ -469,8 +469,7 @@ impl SimNode {
                         continue;
                     };
                     *issue += 1;
-                    let m =
-                        Mission::direct(i as u32, *issue, number, u.goal.0 as f32, u.goal.1 as f32);
+                    let m = u.route.mission(i as u32, *issue, number);
                     let m = Mission {
                         stamp_ns: t_ns,
                         ..m

@@ -12,7 +12,7 @@ use portpilot_hil::nmea::{
     encode_command, encode_htc, encode_setpoint, parse_line,
 };
 use portpilot_protocol::geo::GeoOrigin;
-use portpilot_protocol::messages::{Command, Mode, SensorFrame};
+use portpilot_protocol::messages::{Command, MAX_WAYPOINTS, Mission, Mode, SensorFrame};
 use portpilot_protocol::{BOUNDARY_DIRS, RADAR_MAX_RANGE_M, RADAR_SECTORS};
 
 const STREAM: &[u8] = include_bytes!("data/sf_bay_stream.nmea");
@@ -402,6 +402,13 @@ fn expected_stream_counters() -> NmeaCounters {
         ais_targets_evicted: 0,
         ais_no_motion: 0,
         contacts_dropped: 0,
+        waypoints_evicted: 0,
+        route_sequence_error: 0,
+        route_unknown_waypoint: 0,
+        route_too_long: 0,
+        route_out_of_envelope: 0,
+        routes_accepted: 0,
+        routes_unchanged: 0,
     }
 }
 
@@ -957,6 +964,296 @@ fn fragment_errors_are_counted_once_per_fault() {
         5,
         "timed out, then the orphan"
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// The voyage plan: WPL waypoints and RTE routes.
+
+/// Degrees to NMEA `ddmm.mmmm,H` (latitude) or `dddmm.mmmm,H` (longitude).
+fn nmea_coordinate(deg: f64, lat: bool) -> String {
+    let (pos, neg, width) = if lat { ('N', 'S', 2) } else { ('E', 'W', 3) };
+    let a = deg.abs();
+    let d = a.trunc();
+    let m = (a - d) * 60.0;
+    let hemi = if deg < 0.0 { neg } else { pos };
+    format!("{:0width$}{m:07.4},{hemi}", d as u32)
+}
+
+fn wpl(id: &str, lat: f64, lon: f64) -> String {
+    sentence(
+        '$',
+        &format!(
+            "GPWPL,{},{},{id}",
+            nmea_coordinate(lat, true),
+            nmea_coordinate(lon, false)
+        ),
+    )
+}
+
+fn rte(total: usize, number: usize, route: &str, ids: &[&str]) -> String {
+    sentence(
+        '$',
+        &format!("GPRTE,{total},{number},c,{route},{}", ids.join(",")),
+    )
+}
+
+/// Four waypoints north-east of the SF origin, about 150 m apart: (id, lat, lon).
+const PLAN: [(&str, f64, f64); 4] = [
+    ("W1", 37.805 + 0.1 / 60.0, -122.38 + 0.1 / 60.0),
+    ("W2", 37.805 + 0.2 / 60.0, -122.38 + 0.3 / 60.0),
+    ("W3", 37.805 + 0.35 / 60.0, -122.38 + 0.6 / 60.0),
+    ("W4", 37.805 + 0.5 / 60.0, -122.38 + 0.8 / 60.0),
+];
+
+/// The plan as a plotter sends it: the WPLs, then the route R1 in two RTE sentences.
+fn plan_sentences() -> String {
+    let mut s: String = PLAN.iter().map(|&(id, la, lo)| wpl(id, la, lo)).collect();
+    s += &rte(2, 1, "R1", &["W1", "W2"]);
+    s += &rte(2, 2, "R1", &["W3", "W4"]);
+    s
+}
+
+/// A bridge with a configured goal (mission 1) that has then received the plan.
+fn bridge_with_plan() -> NmeaBridge {
+    let mut b = NmeaBridge::new(config());
+    b.set_goal(120.0, -40.0);
+    b.push_bytes(T0, plan_sentences().as_bytes());
+    b
+}
+
+/// Whether a held waypoint is at the plan entry's position (to 1e-9 degrees).
+fn near(held: Option<(f64, f64)>, (_, lat, lon): (&str, f64, f64)) -> bool {
+    held.is_some_and(|(la, lo)| (la - lat).abs() < 1e-9 && (lo - lon).abs() < 1e-9)
+}
+
+fn assert_same_mission(b: &NmeaBridge, before: &Mission, what: &str) {
+    let m = b.mission(T0);
+    assert!(
+        m.issue == before.issue && m.same_orders(before),
+        "{what}: {m:?} replaced {before:?}"
+    );
+    let mut f = SensorFrame::default();
+    b.clone().fill_frame(T0, &mut f);
+    assert_eq!(
+        (f.mission, f.goal_x, f.goal_y),
+        (before.mission, before.goal_x, before.goal_y),
+        "{what}"
+    );
+}
+
+#[test]
+fn route_over_waypoints_becomes_the_mission() {
+    let b = bridge_with_plan();
+    let c = b.counters();
+    assert_eq!(
+        (c.sentences_ok, c.routes_accepted, c.malformed()),
+        (6, 1, 0),
+        "{c:?}"
+    );
+    assert_eq!(b.waypoint_count(), 4);
+    assert!(near(b.waypoint("W3"), PLAN[2]));
+
+    // The route is a new mission after the configured goal's: number and issue +1.
+    let m = b.mission(T0);
+    assert_eq!((m.vessel_id, m.issue, m.mission, m.route_len), (7, 2, 2, 3));
+    assert!(m.validate().is_ok(), "{m:?}");
+    let local = PLAN.map(|(_, la, lo)| SF_ORIGIN.to_local(la, lo));
+    for (w, &(x, y)) in m.waypoints().iter().zip(&local[..3]) {
+        assert!(
+            (f64::from(w.x) - x).abs() < 0.5 && (f64::from(w.y) - y).abs() < 0.5,
+            "{w:?} vs ({x}, {y})"
+        );
+    }
+    // The last waypoint is the goal, not repeated in the route.
+    let (gx, gy) = local[3];
+    assert!((f64::from(m.goal_x) - gx).abs() < 0.5 && (f64::from(m.goal_y) - gy).abs() < 0.5);
+    assert!(gx > 1000.0 && gy > 900.0, "W4 is north-east: ({gx}, {gy})");
+    assert!(m.route[3..].iter().all(|w| w.x == 0.0 && w.y == 0.0));
+
+    // The frames follow: the route's goal and mission number.
+    let mut b = b;
+    let mut f = SensorFrame::default();
+    b.fill_frame(T0, &mut f);
+    assert_eq!(
+        (f.mission, f.goal_x, f.goal_y),
+        (m.mission, m.goal_x, m.goal_y)
+    );
+
+    // set_goal still issues a direct mission, replacing the route.
+    b.set_goal(10.0, 20.0);
+    let d = b.mission(T0);
+    assert_eq!((d.issue, d.mission, d.route_len), (3, 3, 0));
+    assert_eq!((d.goal_x, d.goal_y), (10.0, 20.0));
+    assert!(d.route.iter().all(|w| w.x == 0.0 && w.y == 0.0));
+
+    // Without a configured goal the route is the first mission; a one-waypoint route is
+    // a direct mission to it.
+    let mut b = NmeaBridge::new(config());
+    b.push_bytes(T0, wpl("A", PLAN[0].1, PLAN[0].2).as_bytes());
+    b.push_bytes(T0, rte(1, 1, "7", &["A"]).as_bytes());
+    let m = b.mission(T0);
+    assert_eq!((m.issue, m.mission, m.route_len), (1, 1, 0));
+    assert!((f64::from(m.goal_x) - local[0].0).abs() < 0.5);
+}
+
+#[test]
+fn identical_route_resent_keeps_the_mission() {
+    let mut b = bridge_with_plan();
+    let before = b.mission(T0);
+    // A plotter repeats its plan every few seconds.
+    for k in 1..=3 {
+        b.push_bytes(T0 + k, plan_sentences().as_bytes());
+    }
+    assert_same_mission(&b, &before, "re-sent plan");
+    let c = b.counters();
+    assert_eq!(
+        (c.routes_accepted, c.routes_unchanged, c.malformed()),
+        (1, 3, 0)
+    );
+    assert_eq!(b.waypoint_count(), 4);
+    // A moved waypoint is a new route: new mission.
+    b.push_bytes(T0, wpl("W2", PLAN[1].1 + 0.01 / 60.0, PLAN[1].2).as_bytes());
+    b.push_bytes(T0, rte(2, 1, "R1", &["W1", "W2"]).as_bytes());
+    b.push_bytes(T0, rte(2, 2, "R1", &["W3", "W4"]).as_bytes());
+    let m = b.mission(T0);
+    assert_eq!((m.issue, m.mission), (before.issue + 1, before.mission + 1));
+    assert!(m.route[1].y > before.route[1].y + 15.0);
+}
+
+#[test]
+fn bad_routes_are_refused_counted_and_keep_the_mission() {
+    let mut b = bridge_with_plan();
+    let before = b.mission(T0);
+    let counted = |b: &NmeaBridge| {
+        let c = b.counters();
+        (
+            c.route_unknown_waypoint,
+            c.route_sequence_error,
+            c.route_too_long,
+            c.route_out_of_envelope,
+            c.unparsable_field,
+        )
+    };
+
+    // A waypoint no WPL named.
+    b.push_bytes(T0, rte(1, 1, "R2", &["W1", "NOPE"]).as_bytes());
+    assert_eq!(counted(&b), (1, 0, 0, 0, 0));
+    assert_same_mission(&b, &before, "unknown waypoint");
+
+    // Sentence 2 before sentence 1: an orphan, and sentence 1 alone completes nothing.
+    b.push_bytes(T0, rte(2, 2, "R3", &["W3", "W4"]).as_bytes());
+    b.push_bytes(T0, rte(2, 1, "R3", &["W1", "W2"]).as_bytes());
+    assert_eq!(counted(&b), (1, 1, 0, 0, 0));
+    assert_same_mission(&b, &before, "wrong order");
+    // A skipped sentence (1, 3 of 3), starting over the unfinished R3: two faults.
+    b.push_bytes(T0, rte(3, 1, "R3", &["W4", "W3"]).as_bytes());
+    b.push_bytes(T0, rte(3, 3, "R3", &["W1"]).as_bytes());
+    assert_eq!(counted(&b), (1, 3, 0, 0, 0));
+    // Mixed routes: sentence 2 of another route drops the pending one.
+    b.push_bytes(T0, rte(2, 1, "R4", &["W4", "W3"]).as_bytes());
+    b.push_bytes(T0, rte(2, 2, "R5", &["W2", "W1"]).as_bytes());
+    assert_eq!(counted(&b), (1, 4, 0, 0, 0));
+    // The same route id, but a different sentence count or mode.
+    b.push_bytes(T0, rte(2, 1, "R4", &["W4", "W3"]).as_bytes());
+    b.push_bytes(T0, rte(3, 2, "R4", &["W2", "W1"]).as_bytes());
+    b.push_bytes(T0, rte(2, 1, "R4", &["W4", "W3"]).as_bytes());
+    b.push_bytes(T0, sentence('$', "GPRTE,2,2,w,R4,W2,W1").as_bytes());
+    assert_eq!(counted(&b), (1, 6, 0, 0, 0));
+    // A route whose next sentence comes too late: timed out, then an orphan.
+    b.push_bytes(T0, rte(2, 1, "R6", &["W4", "W3"]).as_bytes());
+    b.push_bytes(
+        T0 + 6_000_000_000,
+        rte(2, 2, "R6", &["W2", "W1"]).as_bytes(),
+    );
+    assert_eq!(counted(&b), (1, 8, 0, 0, 0));
+    assert_same_mission(&b, &before, "mixed and late sentences");
+
+    // 20 waypoints (all known) in three sentences: one more than 16 + the goal is refused.
+    let ids: Vec<String> = (0..20).map(|i| format!("P{i:02}")).collect();
+    for (i, id) in ids.iter().enumerate() {
+        let d = i as f64 * 0.05 / 60.0;
+        b.push_bytes(T0, wpl(id, PLAN[0].1 + d, PLAN[0].2 + d).as_bytes());
+    }
+    let ids: Vec<&str> = ids.iter().map(String::as_str).collect();
+    let send = |b: &mut NmeaBridge, ids: &[&str]| {
+        let parts: Vec<&[&str]> = ids.chunks(7).collect();
+        for (k, p) in parts.iter().enumerate() {
+            b.push_bytes(T0, rte(parts.len(), k + 1, "LONG", p).as_bytes());
+        }
+    };
+    send(&mut b, &ids);
+    assert_eq!(counted(&b), (1, 8, 1, 0, 0));
+    assert_same_mission(&b, &before, "20 waypoints");
+
+    // A waypoint 111 km north: outside the frames' envelope.
+    b.push_bytes(T0, wpl("FAR", PLAN[0].1 + 1.0, PLAN[0].2).as_bytes());
+    b.push_bytes(T0, rte(1, 1, "R7", &["W1", "FAR"]).as_bytes());
+    assert_eq!(counted(&b), (1, 8, 1, 1, 0));
+    assert_same_mission(&b, &before, "out of the envelope");
+
+    // Malformed fields: coordinate, hemisphere, identifier length, count, number, mode,
+    // empty waypoint identifier, no waypoints.
+    for body in [
+        "GPWPL,37x8.4000,N,12222.7000,W,W1",
+        "GPWPL,3748.4000,X,12222.7000,W,W1",
+        "GPWPL,3748.4000,N,12222.7000,W,",
+        "GPWPL,3748.4000,N,12222.7000,W,ABCDEFGHIJKLMNOPQ",
+        "GPRTE,0,1,c,R1,W1",
+        "GPRTE,2,3,c,R1,W1",
+        "GPRTE,1,1,x,R1,W1",
+        "GPRTE,1,1,c,R1,W1,,W2",
+        "GPRTE,1,1,c,R1",
+        "GPRTE,1,1,c,R1,",
+        "GPRTE,1,x,c,R1,W1",
+    ] {
+        assert_eq!(
+            b.push_line(T0, sentence('$', body).as_bytes()),
+            Err(Rejection::UnparsableField),
+            "{body}"
+        );
+    }
+    assert_eq!(counted(&b), (1, 8, 1, 1, 11));
+    assert!(
+        near(b.waypoint("W1"), PLAN[0]),
+        "a bad WPL leaves W1 as it was"
+    );
+    assert_same_mission(&b, &before, "malformed fields");
+    let c = b.counters();
+    assert_eq!((c.routes_accepted, c.routes_unchanged), (1, 0));
+
+    // The longest route accepted: 17 waypoints, 16 of them before the goal.
+    send(&mut b, &ids[..MAX_WAYPOINTS + 1]);
+    let m = b.mission(T0);
+    assert_eq!(
+        (m.issue, m.route_len),
+        (before.issue + 1, MAX_WAYPOINTS as u32)
+    );
+    assert!(m.validate().is_ok());
+    let (gx, gy) = SF_ORIGIN.to_local(PLAN[0].1 + 0.8 / 60.0, PLAN[0].2 + 0.8 / 60.0);
+    assert!((f64::from(m.goal_x) - gx).abs() < 0.5 && (f64::from(m.goal_y) - gy).abs() < 0.5);
+}
+
+#[test]
+fn waypoint_table_is_bounded_and_evicts_the_oldest() {
+    let mut b = NmeaBridge::new(config());
+    for i in 0..64 {
+        b.push_bytes(T0, wpl(&format!("Q{i}"), PLAN[0].1, PLAN[0].2).as_bytes());
+    }
+    // A re-sent identifier moves its waypoint in place and counts as the newest.
+    b.push_bytes(T0, wpl("Q0", PLAN[1].1, PLAN[1].2).as_bytes());
+    assert_eq!(
+        (b.waypoint_count(), b.counters().waypoints_evicted),
+        (64, 0)
+    );
+    assert!(near(b.waypoint("Q0"), PLAN[1]));
+    b.push_bytes(T0, wpl("NEW", PLAN[2].1, PLAN[2].2).as_bytes());
+    assert_eq!(
+        (b.waypoint_count(), b.counters().waypoints_evicted),
+        (64, 1)
+    );
+    assert!(b.waypoint("Q1").is_none(), "the oldest goes");
+    assert!(b.waypoint("Q0").is_some() && b.waypoint("NEW").is_some());
+    assert_eq!(b.counters().sentences_ok, 66);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -104,7 +104,7 @@ fn record_run(
     // Each vessel's orders before its first frame, as the simulator node gives them.
     for (i, u) in w.usvs.iter().enumerate() {
         let v = i as u32;
-        let m = Mission::direct(v, 1, 1, u.goal.0 as f32, u.goal.1 as f32);
+        let m = u.route.mission(v, 1, 1);
         let n = m.encode(&mut buf).expect("encode mission");
         rec.record_mission(v, 0, &buf[..n]).expect("record mission");
         run.sent
@@ -441,6 +441,7 @@ fn foxglove_messages_are_json_with_their_required_fields() {
     let mut levels = Vec::new();
     let mut land_triangles = 0;
     let mut domains = 0;
+    let mut routes = 0;
     for m in &rec.messages {
         let c = &rec.channels[m.channel];
         if c.is_wire() {
@@ -460,6 +461,25 @@ fn foxglove_messages_are_json_with_their_required_fields() {
                     }
                     if c.topic == "/scene/vessels" && e["frame_locked"] == true {
                         domains += e["lines"].as_array().map_or(0, Vec::len);
+                    }
+                    // A USV's track carries its route ahead, which ends at its goal.
+                    if c.topic == "/scene/tracks"
+                        && e["id"]
+                            .as_str()
+                            .is_some_and(|id| id.starts_with("track/vessel_"))
+                        && let (Some(lines), Some(goal)) = (
+                            e["lines"].as_array(),
+                            e["spheres"][0]["pose"]["position"].as_object(),
+                        )
+                        && let Some(end) = lines
+                            .last()
+                            .and_then(|l| l["points"].as_array())
+                            .and_then(|p| p.last())
+                    {
+                        let d = (end["x"].as_f64().unwrap() - goal["x"].as_f64().unwrap())
+                            .hypot(end["y"].as_f64().unwrap() - goal["y"].as_f64().unwrap());
+                        assert!(d < 0.1, "the route ends {d} m from the goal");
+                        routes += 1;
                     }
                 }
             }
@@ -517,6 +537,10 @@ fn foxglove_messages_are_json_with_their_required_fields() {
     }
     assert!(land_triangles > 0, "land is filled");
     assert!(domains >= 2, "each USV has its ship-domain outline");
+    assert!(
+        routes >= 2,
+        "each USV track draws its route ahead ({routes})"
+    );
     // Shield override (warning), its change of reasons, failsafe (error), returns to
     // autonomous (info), and the harness's own event.
     let msgs: Vec<&str> = levels.iter().map(|(_, s)| s.as_str()).collect();

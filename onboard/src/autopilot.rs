@@ -73,7 +73,7 @@ use portpilot_protocol::messages::{MAX_ABS_SURGE_DEMAND, MAX_ABS_YAW_RATE};
 use portpilot_protocol::policy::{Policy, PolicyError};
 use portpilot_protocol::{
     ActionSpec, Command, MAX_TRACKS, Mission, Mode, OBS_DIM, ObservationLayout, Reasons,
-    SensorFrame, Status, TICK_PERIOD_NS, Track, WireError, WireMessage, observe,
+    RouteFollower, SensorFrame, Status, TICK_PERIOD_NS, Track, WireError, WireMessage, observe,
 };
 
 /// Everything the autopilot is configured with.
@@ -174,6 +174,10 @@ pub struct Autopilot {
     frame: SensorFrame,
     /// The active mission (`None` before the first accepted one).
     mission: Option<Mission>,
+    /// The active mission's route and its active leg; begun at the mission's first
+    /// fresh frame (`route_begun`), advanced on every fresh frame.
+    route: RouteFollower,
+    route_begun: bool,
     /// Decode target of incoming mission bytes (scratch).
     mission_rx: Mission,
     missions_accepted: u64,
@@ -251,6 +255,8 @@ impl Autopilot {
             rx: SensorFrame::default(),
             frame: SensorFrame::default(),
             mission: None,
+            route: RouteFollower::default(),
+            route_begun: false,
             mission_rx: Mission::default(),
             missions_accepted: 0,
             missions_refused: 0,
@@ -329,6 +335,11 @@ impl Autopilot {
         };
         self.missions_accepted = self.missions_accepted.saturating_add(1);
         self.mission = Some(*m);
+        if outcome != MissionOutcome::Unchanged {
+            // New orders: the route begins again where the next fresh frame finds the
+            // vessel.
+            self.route_begun = false;
+        }
         if outcome == MissionOutcome::Started {
             self.failsafe.start_mission(m.mission);
             self.net.reset();
@@ -341,6 +352,12 @@ impl Autopilot {
     /// The active mission (`None` before the first accepted one).
     pub fn mission(&self) -> Option<&Mission> {
         self.mission.as_ref()
+    }
+
+    /// The active mission's route and active leg, as of the last fresh frame (`None`
+    /// before the mission's first fresh frame).
+    pub fn route(&self) -> Option<&RouteFollower> {
+        (self.mission.is_some() && self.route_begun).then_some(&self.route)
     }
 
     /// One tick at `now_ns` (autopilot clock) with the latest input since the last tick.
@@ -417,9 +434,17 @@ impl Autopilot {
         let fresh_before = self.failsafe.counters().frames_ok;
         let verdict = self.failsafe.on_frame(now_ns, event);
         if self.failsafe.counters().frames_ok != fresh_before {
-            // A fresh frame: its contacts go to the tracker whatever the verdict.
+            // A fresh frame: its contacts go to the tracker and its position to the
+            // route, whatever the verdict.
             self.tracker.update(&self.rx);
             self.tracker.tracks(&mut self.tracks);
+            let (x, y) = (self.rx.own.x, self.rx.own.y);
+            if self.route_begun {
+                self.route.update(x, y);
+            } else if let Some(m) = &self.mission {
+                self.route = RouteFollower::of_mission(m, x, y);
+                self.route_begun = true;
+            }
         }
         let (yaw_rate, surge_speed, mode, reasons) = match verdict {
             Verdict::Failsafe(r) => failsafe_demands(r),
@@ -456,7 +481,7 @@ impl Autopilot {
         if reset_policy {
             self.net.reset();
         }
-        observe(&self.frame, &self.tracks, &mut self.obs);
+        observe(&self.frame, &self.route, &self.tracks, &mut self.obs);
         let (mean, value) = self.net.step(&self.obs);
         let finite = mean.iter().all(|m| m.is_finite()) && value.is_finite();
         if let Some(r) = self.failsafe.on_policy_output(finite) {

@@ -46,6 +46,7 @@ pub mod mathf;
 pub mod messages;
 pub mod observation;
 pub mod policy;
+pub mod route;
 pub mod wire;
 
 pub use action::{ACTION_DIM, ActionSpec};
@@ -55,6 +56,7 @@ pub use messages::{
     Status, Track, Waypoint,
 };
 pub use observation::{OBS_DIM, ObservationLayout, observe};
+pub use route::RouteFollower;
 pub use wire::{WireError, WireMessage};
 
 /// The policy's decision period: one observation, one LSTM step, one command.

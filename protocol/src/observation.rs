@@ -1,7 +1,10 @@
-//! The observation builder: a [`SensorFrame`] and the onboard tracker's tracks ->
-//! `[f32; OBS_DIM]`, in the own vessel's body frame and normalised, after the paper's
-//! observation vector (own motion, goal, surrounding vessels, radar ranges/bearings) plus
-//! the boundary distances.
+//! The observation builder: a [`SensorFrame`], the route's active leg
+//! ([`RouteFollower`]) and the onboard tracker's tracks -> `[f32; OBS_DIM]`, in the own
+//! vessel's body frame and normalised, after the paper's observation vector (own motion,
+//! goal, surrounding vessels, radar ranges/bearings) plus the boundary distances. The
+//! paper's goal is the route here: the point the active leg steers for and the one after
+//! it, so a vessel following a voyage plan through a port reads the same inputs as one
+//! bound straight for its goal (whose route is one leg).
 //!
 //! Architecture invariant: the *only* place normalisation lives. Training, evaluation,
 //! SIL and the onboard tick all call [`observe`]; nothing else turns sensing into policy
@@ -12,8 +15,9 @@
 //! | index            | feature                                   | normalisation            |
 //! |------------------|-------------------------------------------|--------------------------|
 //! | 0..3             | own surge `u`, sway `v`, yaw rate `r`     | `u/U`, `v/U`, `r/R`, clipped to ±2 |
-//! | 3..6             | goal: `cos b`, `sin b`, distance          | `b` = body bearing (CCW from bow); `tanh(d / 100 m)` |
-//! | 6..6+7K          | per track: body `px`, `py`, `vx`, `vy`, proximity, confidence, staleness | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1 / (1 + sigma_p / 5 m)`, `min(age / 10 s, 1)`; all 0 when invalid |
+//! | 3..6             | active point: `cos b`, `sin b`, distance  | `b` = body bearing (CCW from bow); `tanh(d / 100 m)` |
+//! | 6..9             | next point: `cos b`, `sin b`; final leg   | the point after the active one (the goal on the last leg); 1 on the last leg, else 0 |
+//! | 9..9+7K          | per track: body `px`, `py`, `vx`, `vy`, proximity, confidence, staleness | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1 / (1 + sigma_p / 5 m)`, `min(age / 10 s, 1)`; all 0 when invalid |
 //! | then S           | radar proximity per sector                | `1 - d / 200 m`          |
 //! | then B           | boundary proximity per ray                | `1 - d / 100 m`          |
 //!
@@ -31,18 +35,19 @@
 use crate::frame::world_to_body;
 use crate::messages::{
     BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTORS, SensorFrame,
-    Track,
+    Track, Waypoint,
 };
+use crate::route::RouteFollower;
 use serde::{Deserialize, Serialize};
 
 /// Version of the normalisation below; bump on any change so old policies are refused.
-pub const NORM_VERSION: u32 = 2;
+pub const NORM_VERSION: u32 = 3;
 
 /// Features per track slot.
 pub const TRACK_FEATURES: usize = 7;
 
 /// Observation dimension.
-pub const OBS_DIM: usize = 3 + 3 + TRACK_FEATURES * MAX_TRACKS + RADAR_SECTORS + BOUNDARY_DIRS;
+pub const OBS_DIM: usize = 3 + 6 + TRACK_FEATURES * MAX_TRACKS + RADAR_SECTORS + BOUNDARY_DIRS;
 
 /// Speed normalisation `U`, m/s.
 pub const SPEED_NORM: f32 = 2.5;
@@ -100,11 +105,30 @@ impl<'a, I: Iterator<Item = &'a mut f32>> Cursor<'a, I> {
     }
 }
 
-/// Builds the policy input of one frame and the tracker's tracks of it into `out`.
+/// Body bearing `(cos, sin)` and distance of a world point from the own vessel.
+#[inline]
+fn bearing_to(frame: &SensorFrame, p: Waypoint) -> (f32, f32, f32) {
+    let own = &frame.own;
+    let (gx, gy) = world_to_body(p.x - own.x, p.y - own.y, own.psi);
+    let d = gx.hypot(gy);
+    if d > 1e-3 {
+        (gx / d, gy / d, d)
+    } else {
+        (1.0, 0.0, d)
+    }
+}
+
+/// Builds the policy input of one frame, the route's active leg at it and the
+/// tracker's tracks of it into `out`.
 ///
 /// Non-finite inputs propagate to the output (the onboard validator rejects such frames
 /// before they get here, and the tracker never reports a non-finite track).
-pub fn observe(frame: &SensorFrame, tracks: &[Track; MAX_TRACKS], out: &mut [f32; OBS_DIM]) {
+pub fn observe(
+    frame: &SensorFrame,
+    route: &RouteFollower,
+    tracks: &[Track; MAX_TRACKS],
+    out: &mut [f32; OBS_DIM],
+) {
     let mut c = Cursor(out.iter_mut());
     let own = &frame.own;
     let psi = own.psi;
@@ -112,16 +136,14 @@ pub fn observe(frame: &SensorFrame, tracks: &[Track; MAX_TRACKS], out: &mut [f32
     c.put((own.v / SPEED_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
     c.put((own.r / YAW_RATE_NORM).clamp(-MOTION_CLIP, MOTION_CLIP));
 
-    let (gx, gy) = world_to_body(frame.goal_x - own.x, frame.goal_y - own.y, psi);
-    let d = gx.hypot(gy);
-    let (cb, sb) = if d > 1e-3 {
-        (gx / d, gy / d)
-    } else {
-        (1.0, 0.0)
-    };
+    let (cb, sb, d) = bearing_to(frame, route.active_point());
     c.put(cb);
     c.put(sb);
     c.put((d / GOAL_DIST_SCALE).tanh());
+    let (cn, sn, _) = bearing_to(frame, route.next_point());
+    c.put(cn);
+    c.put(sn);
+    c.put(if route.on_final_leg() { 1.0 } else { 0.0 });
 
     for t in tracks {
         if t.valid {
@@ -154,6 +176,11 @@ mod tests {
     use super::*;
     use crate::frame::body_to_world;
     use crate::messages::OwnState;
+
+    /// The direct route of a frame's goal from where the frame's vessel is.
+    fn direct(f: &SensorFrame) -> RouteFollower {
+        RouteFollower::direct(f.own.x, f.own.y, f.goal_x, f.goal_y)
+    }
 
     fn sample() -> (SensorFrame, [Track; MAX_TRACKS]) {
         let mut f = SensorFrame {
@@ -237,26 +264,26 @@ mod tests {
             valid: true,
         };
         let mut o = [f32::NAN; OBS_DIM];
-        observe(&f, &tracks, &mut o);
+        observe(&f, &direct(&f), &tracks, &mut o);
         let mut want = [0.0f32; OBS_DIM];
-        want[..6].copy_from_slice(&[0.5, 0.2, -0.5, 1.0, 0.0, 1.0f32.tanh()]);
+        want[..9].copy_from_slice(&[0.5, 0.2, -0.5, 1.0, 0.0, 1.0f32.tanh(), 1.0, 0.0, 1.0]);
         // Track 0 in body frame: starboard beam is body -y; velocity west = body +y.
-        want[6..13].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 0.5, 1.0]);
-        let radar0 = 6 + TRACK_FEATURES * MAX_TRACKS;
+        want[9..16].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 0.5, 1.0]);
+        let radar0 = 9 + TRACK_FEATURES * MAX_TRACKS;
         want[radar0 + 9] = 0.5;
         let bnd0 = radar0 + RADAR_SECTORS;
         want[bnd0 + 6] = 0.75;
         for (i, (g, w)) in o.iter().zip(want.iter()).enumerate() {
             assert!((g - w).abs() < 1e-5, "index {i}: got {g}, want {w}");
         }
-        assert_eq!(OBS_DIM, 106);
+        assert_eq!(OBS_DIM, 109);
     }
 
     #[test]
     fn rotating_and_translating_the_world_leaves_the_observation_unchanged() {
         let (base, tracks0) = sample();
         let mut o0 = [0.0; OBS_DIM];
-        observe(&base, &tracks0, &mut o0);
+        observe(&base, &direct(&base), &tracks0, &mut o0);
         for k in 0..64 {
             let th = -3.1 + k as f32 * 0.1;
             let (tx, ty) = (k as f32 * 37.0 - 900.0, 500.0 - k as f32 * 21.0);
@@ -275,7 +302,7 @@ mod tests {
                 (t.dvx, t.dvy) = rot(t0.dvx, t0.dvy);
             }
             let mut o = [0.0; OBS_DIM];
-            observe(&f, &tracks, &mut o);
+            observe(&f, &direct(&f), &tracks, &mut o);
             for (i, (a, b)) in o.iter().zip(o0.iter()).enumerate() {
                 assert!((a - b).abs() < 2e-4, "theta {th}: index {i}: {a} vs {b}");
             }
@@ -286,12 +313,12 @@ mod tests {
     fn empty_world_reads_zero_outside_own_and_goal() {
         let f = SensorFrame::default();
         let mut o = [1.0; OBS_DIM];
-        observe(&f, &[Track::default(); MAX_TRACKS], &mut o);
-        assert!(o[6..].iter().all(|&v| v == 0.0));
+        observe(&f, &direct(&f), &[Track::default(); MAX_TRACKS], &mut o);
+        assert!(o[9..].iter().all(|&v| v == 0.0));
         assert_eq!(
-            &o[3..5],
-            &[1.0, 0.0],
-            "goal on top of own ship reads straight ahead"
+            &o[3..9],
+            &[1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            "goal on top of own ship reads straight ahead, on the final leg"
         );
     }
 
@@ -300,7 +327,7 @@ mod tests {
         // Only tracks do: the frame's raw plots and AIS reports are the tracker's input.
         let (mut f, tracks) = sample();
         let mut a = [0.0; OBS_DIM];
-        observe(&f, &tracks, &mut a);
+        observe(&f, &direct(&f), &tracks, &mut a);
         f.plots[0] = crate::messages::RadarPlot {
             range_m: 20.0,
             bearing: 1.0,
@@ -315,7 +342,7 @@ mod tests {
             ..Default::default()
         };
         let mut b = [0.0; OBS_DIM];
-        observe(&f, &tracks, &mut b);
+        observe(&f, &direct(&f), &tracks, &mut b);
         assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
     }
 
@@ -323,12 +350,41 @@ mod tests {
     fn observe_is_deterministic_and_bounded_for_valid_frames() {
         let (f, t) = sample();
         let (mut a, mut b) = ([0.0; OBS_DIM], [0.0; OBS_DIM]);
-        observe(&f, &t, &mut a);
-        observe(&f, &t, &mut b);
+        observe(&f, &direct(&f), &t, &mut a);
+        observe(&f, &direct(&f), &t, &mut b);
         assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
         assert!(a.iter().all(|v| v.is_finite() && v.abs() <= MOTION_CLIP));
         // A less certain, older track reads lower confidence and higher staleness.
-        let t1 = 6 + TRACK_FEATURES;
-        assert!(a[t1 + 5] < a[6 + 5] && a[t1 + 6] > a[6 + 6]);
+        let (t0, t1) = (9, 9 + TRACK_FEATURES);
+        assert!(a[t1 + 5] < a[t0 + 5] && a[t1 + 6] > a[t0 + 6]);
+    }
+
+    #[test]
+    fn the_route_not_the_goal_is_what_the_policy_steers_for() {
+        let (f, t) = sample();
+        // Own ship at (120, -40) heading 0.3 rad; a waypoint dead ahead, 50 m off.
+        let (dx, dy) = body_to_world(50.0, 0.0, f.own.psi);
+        let wp = Waypoint {
+            x: f.own.x + dx,
+            y: f.own.y + dy,
+        };
+        let goal = Waypoint {
+            x: f.goal_x,
+            y: f.goal_y,
+        };
+        let route = RouteFollower::start(f.own.x, f.own.y, &[wp], goal);
+        let mut o = [0.0; OBS_DIM];
+        observe(&f, &route, &t, &mut o);
+        assert!(
+            (o[3] - 1.0).abs() < 1e-5 && o[4].abs() < 1e-5,
+            "waypoint dead ahead"
+        );
+        assert!((o[5] - 0.5f32.tanh()).abs() < 1e-5);
+        assert_eq!(o[8], 0.0, "not on the final leg");
+        let mut d = [0.0; OBS_DIM];
+        observe(&f, &direct(&f), &t, &mut d);
+        // The next point is the goal: its bearing is the direct route's.
+        assert!((o[6] - d[3]).abs() < 1e-5 && (o[7] - d[4]).abs() < 1e-5);
+        assert_eq!(&o[9..], &d[9..]);
     }
 }

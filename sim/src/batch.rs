@@ -12,8 +12,8 @@
 //!   state before using it).
 //!
 //! Every agent slot runs its own [`Perception`] (the onboard autopilot's tracker) on its
-//! frames: the observation is `observe(frame, tracks)`, as it is onboard, and
-//! `tracks[a]` holds what it read.
+//! frames: the observation is `observe(frame, route, tracks)`, as it is onboard, and
+//! `tracks[a]` and `routes[a]` hold what it read.
 //!
 //! Architecture invariant: a step allocates nothing (buffers are sized at construction;
 //! workers are spawned once and synchronised by a spin-then-sleep gate), and the results depend only
@@ -26,7 +26,9 @@ use crate::scenario::Scenario;
 use crate::stage::Stage;
 use crate::vessel::Demand;
 use crate::world::{World, WorldConfig};
-use portpilot_protocol::{ACTION_DIM, ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, Track};
+use portpilot_protocol::{
+    ACTION_DIM, ActionSpec, MAX_TRACKS, OBS_DIM, RouteFollower, SensorFrame, Track,
+};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::JoinHandle;
@@ -74,6 +76,8 @@ struct Chunk {
     perception: Vec<Perception>,
     /// The tracks each agent's latest observation was built from, `[agents]`.
     tracks: Vec<[Track; MAX_TRACKS]>,
+    /// The route each agent's latest observation was built from, `[agents]`.
+    routes: Vec<RouteFollower>,
     demands: Vec<Demand>,
     /// The onboard safety shield, as the judge of `r_risk` (see the reward module).
     shield: Box<portpilot_onboard::shield::Shield>,
@@ -95,14 +99,18 @@ impl Chunk {
             let Some(dst) = self.obs.get_mut(a * OBS_DIM..(a + 1) * OBS_DIM) else {
                 continue;
             };
-            let (Some(p), Some(tracks)) = (self.perception.get_mut(a), self.tracks.get_mut(a))
-            else {
+            let (Some(p), Some(tracks), Some(route)) = (
+                self.perception.get_mut(a),
+                self.tracks.get_mut(a),
+                self.routes.get_mut(a),
+            ) else {
                 continue;
             };
             if world.usvs.get(i).is_some_and(|u| u.active) {
                 let mut o = [0.0f32; OBS_DIM];
                 p.perceive(world, i, &mut self.frame, &mut o);
                 *tracks = p.tracks;
+                *route = p.route;
                 dst.copy_from_slice(&o);
                 if let Some(f) = self.frames.get_mut(a) {
                     *f = self.frame;
@@ -111,6 +119,7 @@ impl Chunk {
                 dst.fill(0.0);
                 p.clear();
                 *tracks = [Track::default(); MAX_TRACKS];
+                *route = RouteFollower::default();
                 if let Some(f) = self.frames.get_mut(a) {
                     *f = SensorFrame::default();
                 }
@@ -317,6 +326,9 @@ pub struct Batch {
     /// The tracks each observation was built from, `[agents]` (all invalid for a slot
     /// whose USV is not under way).
     pub tracks: Vec<[Track; MAX_TRACKS]>,
+    /// The route (and its active leg) each observation was built from, `[agents]` (the
+    /// default for a slot whose USV is not under way).
+    pub routes: Vec<RouteFollower>,
     /// USV-episodes completed since the last [`Batch::drain_finished`].
     finished: Vec<UsvEpisode>,
 }
@@ -392,6 +404,7 @@ impl Batch {
                 frames: vec![SensorFrame::default(); agents],
                 perception: (0..agents).map(|_| Perception::new()).collect(),
                 tracks: vec![[Track::default(); MAX_TRACKS]; agents],
+                routes: vec![RouteFollower::default(); agents],
                 physical: false,
                 shield: Box::new(shield()),
                 risk: vec![0.0; usvs],
@@ -443,6 +456,7 @@ impl Batch {
             first: vec![true; agents],
             frames: vec![SensorFrame::default(); agents],
             tracks: vec![[Track::default(); MAX_TRACKS]; agents],
+            routes: vec![RouteFollower::default(); agents],
             finished: Vec::with_capacity(agents * 8),
         };
         for m in &b.shared.chunks {
@@ -481,8 +495,11 @@ impl Batch {
             if let Some(d) = self.frames.get_mut(range.clone()) {
                 d.copy_from_slice(&c.frames);
             }
-            if let Some(d) = self.tracks.get_mut(range) {
+            if let Some(d) = self.tracks.get_mut(range.clone()) {
                 d.copy_from_slice(&c.tracks);
+            }
+            if let Some(d) = self.routes.get_mut(range) {
+                d.copy_from_slice(&c.routes);
             }
             self.finished.append(&mut c.finished);
             a0 += n;

@@ -9,12 +9,14 @@
 
 pub mod batch;
 pub mod disturbance;
+pub mod harbour;
 pub mod map;
 pub mod metrics;
 pub mod perception;
 pub mod plan;
 pub mod render;
 pub mod reward;
+pub mod routing;
 pub mod scenario;
 pub mod sensing;
 pub mod sensor_quality;

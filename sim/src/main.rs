@@ -73,7 +73,17 @@ enum Cmd {
         #[arg(long, default_value = "episode.svg")]
         out: std::path::PathBuf,
     },
-    /// Validates a scenario file and prints what it contains.
+    /// Writes generated harbour `seed` as a map file (`sim/src/harbour.rs`; training
+    /// draws seeds below 32, the held-out harbours start at 1000000).
+    Harbour {
+        /// Harbour seed.
+        #[arg(long)]
+        seed: u64,
+        /// Output TOML file (default: standard output).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
+    /// Validates a scenario file and prints what it contains, with each USV's route.
     Check {
         /// Scenario TOML file.
         file: std::path::PathBuf,
@@ -157,8 +167,28 @@ fn main() -> Result<()> {
             sensors,
             json,
         } => sensors_cmd(&stage, episodes, seed, sensors.as_deref(), json),
+        Cmd::Harbour { seed, out } => {
+            let text = portpilot_sim::harbour::toml(seed);
+            portpilot_sim::harbour::generate(seed)
+                .with_context(|| format!("generated harbour {seed} does not validate"))?;
+            match out {
+                Some(p) => {
+                    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?
+                }
+                None => print!("{text}"),
+            }
+            Ok(())
+        }
         Cmd::Check { file } => {
             let sc = portpilot_sim::scenario::from_file(&file)?;
+            for (i, u) in sc.usvs.iter().enumerate() {
+                let legs: Vec<String> = std::iter::once(u.start)
+                    .chain(u.waypoints.iter().copied())
+                    .chain(std::iter::once(u.goal))
+                    .map(|(x, y)| format!("({x:.0}, {y:.0})"))
+                    .collect();
+                println!("usv[{i}] route: {}", legs.join(" -> "));
+            }
             println!(
                 "{}: scenario `{}` on map `{}`: {} USV(s), {} target(s), max {} ticks: OK",
                 file.display(),
@@ -242,6 +272,7 @@ fn bench(
         bail!("--envs and --threads must be at least 1");
     }
     let map = Arc::new(portpilot_sim::map::builtin(&st.map)?);
+    let plan = plan_cost(st, &map, seed);
     let mut batch = Batch::new(
         st,
         map,
@@ -298,6 +329,11 @@ fn bench(
                 "cpu_seconds": cpu,
                 "vessel_steps_per_cpu_second": per_cpu_sec,
                 "episodes_finished": finished.len(),
+                "plan_us_median": plan.median_us,
+                "plan_us_p99": plan.p99_us,
+                "plan_us_max": plan.max_us,
+                "plan_routed_share": plan.routed_share,
+                "plans": plan.n,
             })
         );
     } else {
@@ -311,8 +347,79 @@ fn bench(
             st.usvs,
             finished.len()
         );
+        println!(
+            "route planning: {} plans, median {:.0} us, p99 {:.0} us, max {:.0} us; {:.0} % need waypoints",
+            plan.n,
+            plan.median_us,
+            plan.p99_us,
+            plan.max_us,
+            100.0 * plan.routed_share
+        );
     }
     Ok(())
+}
+
+/// What planning a route costs at episode start on a stage's map(s).
+struct PlanCost {
+    n: usize,
+    median_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    routed_share: f64,
+}
+
+/// Plans 400 routes between the stage's zones (drawn as episodes draw them; a
+/// generated-harbour stage over its pool) with one reused planner, as a world does.
+fn plan_cost(st: &stage::Stage, map: &Arc<portpilot_sim::map::Map>, seed: u64) -> PlanCost {
+    use portpilot_sim::routing::{PlanConfig, Planner};
+    let maps: Vec<Arc<portpilot_sim::map::Map>> = match portpilot_sim::harbour::pool_of(&st.map) {
+        Some(pool) => pool.to_vec(),
+        None => vec![Arc::clone(map)],
+    };
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x91A7);
+    let mut planner = Planner::new();
+    for m in &maps {
+        planner.reserve(m);
+    }
+    let cfg = PlanConfig::default();
+    let mut times = Vec::new();
+    let mut routed = 0usize;
+    for k in 0..400 {
+        let Some(m) = maps.get(k % maps.len()) else {
+            break;
+        };
+        let routes = m.routes();
+        let Some(r) = routes.get(rng.random_range(0..routes.len().max(1))) else {
+            continue;
+        };
+        let (Some(za), Some(zb)) = (m.zone(&r.start), m.zone(&r.goal)) else {
+            continue;
+        };
+        let (Some(s), Some(g)) = (
+            m.sample_in_zone(za, &mut rng, 8.0, 20),
+            m.sample_in_zone(zb, &mut rng, 8.0, 20),
+        ) else {
+            continue;
+        };
+        let t = Instant::now();
+        let p = planner.plan(m, s, g, &cfg);
+        times.push(t.elapsed().as_secs_f64() * 1e6);
+        routed += usize::from(p.is_ok_and(|p| !p.waypoints().is_empty()));
+    }
+    times.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        times
+            .get(((times.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+            .unwrap_or(f64::NAN)
+    };
+    PlanCost {
+        n: times.len(),
+        median_us: at(0.5),
+        p99_us: at(0.99),
+        max_us: times.last().copied().unwrap_or(f64::NAN),
+        routed_share: routed as f64 / times.len().max(1) as f64,
+    }
 }
 
 /// CPU time (user + system) of this process, s, from `/proc/self/stat`; `None` where

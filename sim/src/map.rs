@@ -89,8 +89,17 @@ pub fn builtin_source(name: &str) -> Option<&'static str> {
 
 /// Loads a built-in map: `"los_angeles"`, `"singapore"` (or its file stem
 /// `"singapore_pasir_panjang"`) or `"rotterdam"`; any of them with the suffix
-/// `"_mirrored"` is its mirror image ([`MapSpec::mirrored`]).
+/// `"_mirrored"` is its mirror image ([`MapSpec::mirrored`]). A generated harbour is
+/// `"harbour_<seed>"` ([`crate::harbour`]); the stage maps `"harbour"` and
+/// `"harbour_heldout"` name its pools, and load the pool's first harbour (a world of such
+/// a stage draws another each episode).
 pub fn builtin(name: &str) -> Result<Map, MapError> {
+    if let Some(seed) = crate::harbour::seed_of(name) {
+        return crate::harbour::generate(seed);
+    }
+    if let Some(first) = crate::harbour::pool_of(name).and_then(|p| p.first()) {
+        return Ok(Map::clone(first));
+    }
     let (base, mirrored) = match name.strip_suffix("_mirrored") {
         Some(b) => (b, true),
         None => (name, false),
@@ -329,6 +338,8 @@ pub struct Map {
     routes: Vec<Route>,
     lanes: Vec<Lane>,
     grid: Grid,
+    /// The planner's clearance raster, sampled on first use.
+    chart: std::sync::OnceLock<std::sync::Arc<crate::routing::Chart>>,
 }
 
 impl Map {
@@ -390,6 +401,13 @@ impl Map {
     /// The lane called `name`.
     pub fn lane(&self, name: &str) -> Option<&Lane> {
         self.lanes.iter().find(|l| l.name == name)
+    }
+
+    /// The route planner's clearance raster of this map ([`crate::routing`]), sampled
+    /// on the first call and shared by every clone after it.
+    pub fn chart(&self) -> &crate::routing::Chart {
+        self.chart
+            .get_or_init(|| std::sync::Arc::new(crate::routing::Chart::of(self)))
     }
 
     /// Grid size `(nx, ny)` in cells and the cell size, m.

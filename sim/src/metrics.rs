@@ -600,6 +600,14 @@ pub struct UsvEpisode {
     pub at_fault: bool,
     /// Another vessel came inside the USV's ship domain.
     pub domain_violated: bool,
+    /// Sum of `|cross-track distance|` from the active leg over the ticks under way, m.
+    pub xte_sum_m: f64,
+    /// Largest `|cross-track distance|`, m.
+    pub xte_max_m: f64,
+    /// Legs of the route (waypoints + 1).
+    pub legs: u32,
+    /// Legs completed: waypoints passed, and the last leg on reaching the goal.
+    pub legs_done: u32,
     /// Index of the world in its batch (set by the batch; 0 for a lone world).
     pub env: usize,
     /// Index of the episode within its world's sequence (set by the batch).
@@ -628,6 +636,10 @@ impl UsvEpisode {
             rule8_k: 0,
             at_fault: false,
             domain_violated: u.min_domain < 1.0,
+            xte_sum_m: u.xte_sum,
+            xte_max_m: u.xte_max,
+            legs: u.route.legs() as u32,
+            legs_done: (u.route.legs_done() + usize::from(u.outcome == Outcome::Success)) as u32,
             env: 0,
             episode: 0,
         };
@@ -763,6 +775,20 @@ pub struct Summary {
     /// heading).
     #[serde(default)]
     pub domain_violation_rate: f64,
+    /// Mean `|cross-track distance|` from the active leg of the route over every tick
+    /// under way, m.
+    #[serde(default)]
+    pub mean_cross_track_m: Option<f64>,
+    /// Mean over USV-episodes of the largest `|cross-track distance|`, m.
+    #[serde(default)]
+    pub mean_max_cross_track_m: Option<f64>,
+    /// Legs completed / legs of the routes (a leg is completed when the vessel passes
+    /// its end, the last one when it reaches the goal).
+    #[serde(default)]
+    pub leg_progress: Option<f64>,
+    /// USV-episodes whose route had at least one waypoint.
+    #[serde(default)]
+    pub routed_episodes: u64,
 }
 
 /// Running totals behind a [`Summary`].
@@ -787,6 +813,11 @@ pub struct Tally {
     rule17_excused: u64,
     rule8_n: u64,
     rule8_k: u64,
+    xte_sum: f64,
+    xte_max_sum: f64,
+    legs: u64,
+    legs_done: u64,
+    routed: u64,
 }
 
 impl Tally {
@@ -821,6 +852,11 @@ impl Tally {
         self.rule17_excused += u64::from(e.rule17_excused);
         self.rule8_n += u64::from(e.rule8_n);
         self.rule8_k += u64::from(e.rule8_k);
+        self.xte_sum += e.xte_sum_m;
+        self.xte_max_sum += e.xte_max_m;
+        self.legs += u64::from(e.legs);
+        self.legs_done += u64::from(e.legs_done);
+        self.routed += u64::from(e.legs > 1);
     }
 
     /// Merges another tally.
@@ -848,6 +884,11 @@ impl Tally {
         self.rule17_excused += o.rule17_excused;
         self.rule8_n += o.rule8_n;
         self.rule8_k += o.rule8_k;
+        self.xte_sum += o.xte_sum;
+        self.xte_max_sum += o.xte_max_sum;
+        self.legs += o.legs;
+        self.legs_done += o.legs_done;
+        self.routed += o.routed;
     }
 
     /// Every rate as a proportion, by the summary's field name.
@@ -865,6 +906,7 @@ impl Tally {
                 Proportion::new(self.vessel + self.grounding + self.left, e),
             ),
             ("timeout_rate", Proportion::new(self.timeout, e)),
+            ("leg_progress", Proportion::new(self.legs_done, self.legs)),
             (
                 "domain_violation_rate",
                 Proportion::new(self.domain_violations, e),
@@ -898,6 +940,7 @@ impl Tally {
         let n = self.episodes.max(1) as f64;
         let proportions = self.proportions();
         let rate = |key: &str| proportions.get(key).and_then(|p| p.rate);
+        let leg_progress = rate("leg_progress");
         Summary {
             episodes: self.episodes,
             success_rate: self.success as f64 / n,
@@ -926,6 +969,10 @@ impl Tally {
             groundings: self.grounding,
             left_water: self.left,
             domain_violation_rate: self.domain_violations as f64 / n,
+            mean_cross_track_m: (self.ticks > 0).then(|| self.xte_sum / self.ticks as f64),
+            mean_max_cross_track_m: (self.episodes > 0).then(|| self.xte_max_sum / n),
+            leg_progress,
+            routed_episodes: self.routed,
         }
     }
 }
@@ -1274,7 +1321,7 @@ mod tests {
         give_way.kind = Encounter::CrossingGiveWay;
         assert!(collision_at_fault(Some(&give_way), false), "give-way");
         // Through the episode summary.
-        let mut u = Usv::new(VesselState::default(), (0.0, 0.0), (0.0, 100.0), 2.0);
+        let mut u = Usv::new(VesselState::default(), (0.0, 0.0), &[], (0.0, 100.0), 2.0);
         u.outcome = Outcome::VesselCollision;
         u.collided_with = Some(1);
         let cfg = WorldConfig::default();
@@ -1320,6 +1367,12 @@ mod tests {
             at_fault,
             // The vessel collisions came inside the domain first.
             domain_violated: outcome == Outcome::VesselCollision,
+            // 100 ticks at 2 m off the route, 5 m at worst; a three-leg route, the
+            // successful one complete, the others one leg short.
+            xte_sum_m: 200.0,
+            xte_max_m: 5.0,
+            legs: 3,
+            legs_done: if outcome == Outcome::Success { 3 } else { 1 },
             env: 0,
             episode: 0,
         }
@@ -1356,6 +1409,10 @@ mod tests {
             (2, 4)
         );
         assert_eq!((p("success_rate").k, p("success_rate").n), (1, 3));
+        assert_eq!((p("leg_progress").k, p("leg_progress").n), (5, 9));
+        assert_eq!(s.mean_cross_track_m, Some(2.0));
+        assert_eq!(s.mean_max_cross_track_m, Some(5.0));
+        assert_eq!(s.routed_episodes, 3);
         assert_eq!((p("collision_rate").k, p("collision_rate").n), (2, 3));
         assert_eq!(
             (
@@ -1365,7 +1422,7 @@ mod tests {
             (3, 3)
         );
         assert_eq!(p("rule13_overtaking_clearance_rate").rate, None);
-        assert_eq!(s.proportions.len(), 10);
+        assert_eq!(s.proportions.len(), 11);
         // The same as adding all three to one tally.
         let mut one = Tally::default();
         for e in [a, b, c] {

@@ -7,7 +7,7 @@
 
 use crate::world::World;
 use portpilot_onboard::tracker::{Tracker, TrackerConfig};
-use portpilot_protocol::{MAX_TRACKS, OBS_DIM, SensorFrame, Track, observe};
+use portpilot_protocol::{MAX_TRACKS, OBS_DIM, RouteFollower, SensorFrame, Track, observe};
 
 /// The tracker of one USV: the onboard autopilot's, with its defaults.
 pub fn tracker() -> Tracker {
@@ -25,6 +25,8 @@ pub struct Perception {
     tracker: Tracker,
     /// The tracks of the latest frame.
     pub tracks: [Track; MAX_TRACKS],
+    /// The route and its active leg at the latest frame.
+    pub route: RouteFollower,
 }
 
 impl Default for Perception {
@@ -39,11 +41,12 @@ impl Perception {
         Self {
             tracker: tracker(),
             tracks: [Track::default(); MAX_TRACKS],
+            route: RouteFollower::default(),
         }
     }
 
-    /// Senses USV `i` of `world` into `frame`, updates the tracks and writes the policy
-    /// input into `obs`. A new mission (episode) in the frame empties the tracker.
+    /// Senses USV `i` of `world` into `frame`, updates the tracks, takes the USV's route
+    /// and writes the policy input into `obs`. A new mission (episode) in the frame empties the tracker.
     pub fn perceive(
         &mut self,
         world: &mut World,
@@ -54,13 +57,15 @@ impl Perception {
         world.sense(i, frame);
         self.tracker.update(frame);
         self.tracker.tracks(&mut self.tracks);
-        observe(frame, &self.tracks, obs);
+        self.route = world.usvs.get(i).map(|u| u.route).unwrap_or_default();
+        observe(frame, &self.route, &self.tracks, obs);
     }
 
     /// Forgets the tracks (a USV no longer under way).
     pub fn clear(&mut self) {
         self.tracker.reset();
         self.tracks = [Track::default(); MAX_TRACKS];
+        self.route = RouteFollower::default();
     }
 
     /// The tracker (its counters, its tracks in world coordinates).

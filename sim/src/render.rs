@@ -22,7 +22,8 @@ pub enum Control {
 /// The demand of the goal-seeking controller for a USV.
 pub fn goal_seeking(u: &crate::world::Usv, cruise: f64) -> Demand {
     let s = &u.state;
-    let psi_d = (u.goal.1 - s.y).atan2(u.goal.0 - s.x);
+    let aim = u.route.active_point();
+    let psi_d = (f64::from(aim.y) - s.y).atan2(f64::from(aim.x) - s.x);
     let err = crate::traffic::wrap_pi(psi_d - s.psi);
     Demand {
         yaw_rate: (0.8 * err).clamp(-0.35, 0.35),
@@ -40,6 +41,8 @@ pub struct Episode {
     pub usv_tracks: Vec<(Vec<(f64, f64)>, Outcome)>,
     /// Each USV's goal.
     pub goals: Vec<(f64, f64)>,
+    /// Each USV's planned route: start, waypoints, goal.
+    pub routes: Vec<Vec<(f64, f64)>>,
     /// Each target's positions while active, and its scripted encounter name.
     pub target_tracks: Vec<(Vec<(f64, f64)>, &'static str)>,
     /// Buoys of the episode.
@@ -94,9 +97,26 @@ pub fn run_episode(
             }
         }
     }
+    drop(map);
     Episode {
-        map,
+        // The world's map: a generated-harbour stage drew its own at reset.
+        map: Arc::clone(&w.map),
         stage: stage.name.clone(),
+        routes: w
+            .usvs
+            .iter()
+            .map(|u| {
+                std::iter::once(u.start)
+                    .chain(
+                        u.route
+                            .waypoints()
+                            .iter()
+                            .map(|p| (f64::from(p.x), f64::from(p.y))),
+                    )
+                    .chain(std::iter::once(u.goal))
+                    .collect()
+            })
+            .collect(),
         usv_tracks: usv_tracks
             .into_iter()
             .zip(w.usvs.iter().map(|u| u.outcome))
@@ -216,6 +236,16 @@ pub fn svg(ep: &Episode) -> String {
             .get(i % USV_COLOURS.len())
             .copied()
             .unwrap_or("#d62728");
+        if let Some(route) = ep.routes.get(i) {
+            let _ = writeln!(
+                s,
+                r##"<path d="{}" fill="none" stroke="{c}" stroke-opacity="0.6" stroke-dasharray="{:.1},{:.1}" stroke-width="{:.2}"><title>USV {i}: planned route</title></path>"##,
+                path_d(route.iter().copied()),
+                sw * 6.0,
+                sw * 4.0,
+                sw
+            );
+        }
         let _ = writeln!(
             s,
             r##"<path d="{}" fill="none" stroke="{c}" stroke-width="{:.2}"><title>USV {i}: {outcome:?}</title></path>"##,

@@ -31,6 +31,8 @@
 //! start = [120.0, -40.0]             # required, m
 //! heading_deg = 90.0                 # optional compass heading; default: towards the goal
 //! goal = [600.0, -40.0]              # required, m
+//! waypoints = [[300.0, -20.0]]       # optional voyage plan, at most 16 (a mission's
+//!                                    #   capacity); default: the planner's route
 //!
 //! [[target]]                         # one table per target ship, any number (also none)
 //! start = [700.0, -35.0]             # required, m
@@ -110,6 +112,8 @@
 //! * two vessels (USVs and targets alike) start less than [`MIN_START_SEPARATION_M`]
 //!   (10 m) apart, or closer than the sum of their hull radii;
 //! * a USV's goal is less than [`MIN_GOAL_DISTANCE_M`] from its start;
+//! * a leg of a USV's `waypoints` leaves navigable water, or, without `waypoints`, no
+//!   route joins its start and goal ([`crate::routing`]: the error says why);
 //! * a target's speed is outside `(0, 5]` m/s ([`MAX_TARGET_SPEED`]), its length outside
 //!   `(0, 100]` m, it has more than [`MAX_WAYPOINTS`] waypoints, or it has neither a
 //!   `course_deg` nor waypoints;
@@ -130,8 +134,27 @@ use toml::Spanned;
 
 use crate::disturbance::DisturbanceConfig;
 use crate::map::{self, Map, MapError, MapSpec};
+use crate::routing::{self, PlanConfig, PlanError};
 use crate::sensors::{AisClass, SENSOR_PRESETS, SensorModel};
 use crate::traffic::{Behaviour, MAX_WAYPOINTS, wrap_pi};
+
+/// Waypoints a USV's voyage plan may hold: a mission's capacity.
+pub const MAX_ROUTE_WAYPOINTS: usize = portpilot_protocol::MAX_WAYPOINTS;
+
+/// Sampling step of the check that a voyage plan's legs stay in navigable water, m.
+const LEG_CHECK_STEP_M: f64 = 1.0;
+
+/// The first point of the straight leg `a -> b`, sampled every [`LEG_CHECK_STEP_M`],
+/// that is not in navigable water.
+fn leaves_water(map: &Map, a: (f64, f64), b: (f64, f64)) -> Option<(f64, f64)> {
+    let n = ((b.0 - a.0).hypot(b.1 - a.1) / LEG_CHECK_STEP_M)
+        .ceil()
+        .max(1.0) as usize;
+    (0..=n).map(|k| k as f64 / n as f64).find_map(|t| {
+        let p = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+        (!map.is_navigable(p.0, p.1)).then_some(p)
+    })
+}
 
 /// Timeout when a scenario gives no `max_ticks`: 1200 decision ticks, 600 s.
 pub const DEFAULT_MAX_TICKS: u32 = 1200;
@@ -174,7 +197,7 @@ pub struct Scenario {
 }
 
 /// One learning vessel of a [`Scenario`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct UsvSpec {
     /// Start position `(x, y)`, m, world frame.
     pub start: (f64, f64),
@@ -182,6 +205,9 @@ pub struct UsvSpec {
     pub heading: f64,
     /// Goal position `(x, y)`, m.
     pub goal: (f64, f64),
+    /// The route's waypoints between start and goal: the file's voyage plan, or the
+    /// planner's route ([`crate::routing::plan`]) when the file gives none.
+    pub waypoints: Vec<(f64, f64)>,
 }
 
 /// One target ship of a [`Scenario`].
@@ -357,6 +383,28 @@ pub enum ScenarioError {
         /// Least distance allowed between them, m.
         min: f64,
     },
+    /// A leg of a USV's voyage plan leaves navigable water.
+    LegOnLand {
+        /// The field, e.g. `usv[0].waypoints`.
+        field: String,
+        /// Line of the list.
+        line: usize,
+        /// The leg, from 0 (start to the first waypoint); the last ends at the goal.
+        leg: usize,
+        /// The first point of the leg out of navigable water, m.
+        at: (f64, f64),
+        /// The map.
+        map: String,
+    },
+    /// No route joins a USV's start and goal, and the file gives none.
+    NoRoute {
+        /// The field, `usv[i].goal`.
+        field: String,
+        /// Line of the goal.
+        line: usize,
+        /// What the planner found.
+        why: PlanError,
+    },
     /// A USV's goal is too close to its start.
     GoalTooClose {
         /// The field, e.g. `usv[0].goal`.
@@ -451,6 +499,21 @@ impl fmt::Display for ScenarioError {
                 "{field} (line {line}): {point:?} is only {clearance:.1} m from land, an \
                  obstacle or the edge of map `{map}`, at least {min} m needed"
             ),
+            ScenarioError::LegOnLand {
+                field,
+                line,
+                leg,
+                at,
+                map,
+            } => write!(
+                f,
+                "{field} (line {line}): leg {leg} leaves the navigable water of map `{map}` \
+                 at ({:.1}, {:.1})",
+                at.0, at.1
+            ),
+            ScenarioError::NoRoute { field, line, why } => {
+                write!(f, "{field} (line {line}): {why}")
+            }
             ScenarioError::TooManyWaypoints {
                 field,
                 line,
@@ -698,11 +761,54 @@ pub fn from_toml_str(src: &str) -> Result<Scenario, ScenarioError> {
             Some(h) => heading_from_compass_deg(check.finite(&format!("{vessel}.heading_deg"), h)?),
             None => (goal.1 - start.1).atan2(goal.0 - start.0),
         };
+        let waypoints = match &u.waypoints {
+            Some(list) => {
+                let field = format!("{vessel}.waypoints");
+                if list.get_ref().len() > MAX_ROUTE_WAYPOINTS {
+                    return Err(ScenarioError::TooManyWaypoints {
+                        field,
+                        line: lines.of(list),
+                        count: list.get_ref().len(),
+                        max: MAX_ROUTE_WAYPOINTS,
+                    });
+                }
+                let mut wps = Vec::with_capacity(list.get_ref().len());
+                for (k, w) in list.get_ref().iter().enumerate() {
+                    wps.push(check.position(&format!("{field}[{k}]"), w, MIN_CLEARANCE_M)?);
+                }
+                // Every leg of a voyage plan stays in navigable water.
+                let mut prev = start;
+                for (k, &p) in wps.iter().chain(std::iter::once(&goal)).enumerate() {
+                    if let Some(at) = leaves_water(&map, prev, p) {
+                        return Err(ScenarioError::LegOnLand {
+                            field: field.clone(),
+                            line: lines.of(list),
+                            leg: k,
+                            at,
+                            map: map_label.clone(),
+                        });
+                    }
+                    prev = p;
+                }
+                wps
+            }
+            None => match routing::plan(&map, start, goal, &PlanConfig::default()) {
+                Ok(plan) => plan.waypoints().to_vec(),
+                Err(why) => {
+                    return Err(ScenarioError::NoRoute {
+                        field: format!("{vessel}.goal"),
+                        line: lines.of(&u.goal),
+                        why,
+                    });
+                }
+            },
+        };
         starts.push((vessel, start, lines.of(&u.start), USV_HULL_RADIUS_M));
         usvs.push(UsvSpec {
             start,
             heading,
             goal,
+            waypoints,
         });
     }
 
@@ -846,6 +952,8 @@ struct RawUsv {
     #[serde(default)]
     heading_deg: Option<Spanned<f64>>,
     goal: Spanned<Point>,
+    #[serde(default)]
+    waypoints: Option<Spanned<Vec<Spanned<Point>>>>,
 }
 
 #[derive(Deserialize)]

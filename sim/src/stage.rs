@@ -56,7 +56,7 @@ struct StagesFile {
 }
 
 /// The stages the trainer's curriculum walks through, in order.
-pub const CURRICULUM: [&str; 5] = ["1a", "1b", "2a", "2b", "3"];
+pub const CURRICULUM: [&str; 6] = ["1a", "1b", "1c", "2a", "2b", "3"];
 
 /// Every built-in stage, parsed once.
 pub fn all() -> &'static [Stage] {
@@ -102,6 +102,7 @@ mod tests {
             [
                 ("1a", 1, 0),
                 ("1b", 1, 1),
+                ("1c", 1, 1),
                 ("2a", 2, 2),
                 ("2b", 2, 4),
                 ("3", 4, 4),
@@ -109,7 +110,8 @@ mod tests {
                 ("3-12v12", 12, 12),
                 ("3-mirrored", 4, 4),
                 ("1b-mirrored", 1, 1),
-                ("2b-mirrored", 2, 4)
+                ("2b-mirrored", 2, 4),
+                ("harbours", 2, 2)
             ]
         );
         assert_eq!(by_name("1").unwrap().name, "1b");

@@ -213,11 +213,18 @@ impl Stage {
     pub fn validate(&self) -> Result<(), InvalidSetting> {
         let f = |field: &str| format!("stage {}: {field}", self.name);
         let base = self.map.strip_suffix("_mirrored").unwrap_or(&self.map);
-        if crate::map::builtin_source(base).is_none() {
+        if crate::map::builtin_source(base).is_none()
+            && crate::harbour::pool_of(&self.map).is_none()
+            && crate::harbour::seed_of(&self.map).is_none()
+        {
             return Err(not_one_of(
                 &f("map"),
                 &self.map,
-                format!("a built-in map ({})", crate::map::BUILTIN_NAMES.join(", ")),
+                format!(
+                    "a built-in map ({}), a generated-harbour pool (harbour, harbour_heldout) \
+                     or harbour_<seed>",
+                    crate::map::BUILTIN_NAMES.join(", ")
+                ),
             ));
         }
         if crate::disturbance::DisturbanceConfig::preset(&self.disturbance).is_none() {

@@ -7,9 +7,11 @@
 //! protocol's `observe`.
 
 use crate::disturbance::{Disturbance, DisturbanceConfig};
+use crate::harbour;
 use crate::map::{CollisionKind, Map};
 use crate::metrics::{self, EncounterRecord, OwnMotion, UsvEpisode};
 use crate::reward::{self, RewardConfig, RewardTerms, Role};
+use crate::routing::{self, PlanConfig};
 use crate::scenario::Scenario;
 use crate::sensing::{Candidate, SenseCounters};
 use crate::sensors::{AisClass, AisTransponder, RadarState, SensorModel};
@@ -18,7 +20,7 @@ use crate::traffic::{self, Behaviour, EncounterDraw, Target};
 use crate::vessel::{self, Controller, Demand, VesselParams, VesselState};
 use portpilot_onboard::colreg::{self, Encounter, EncounterParams, VesselKinematics};
 use portpilot_onboard::domain::ShipDomain;
-use portpilot_protocol::{PHYSICS_SUBSTEPS, TICK_PERIOD_S};
+use portpilot_protocol::{MAX_WAYPOINTS, PHYSICS_SUBSTEPS, RouteFollower, TICK_PERIOD_S, Waypoint};
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use std::sync::Arc;
@@ -51,6 +53,8 @@ pub struct WorldConfig {
     /// The sensor model of every USV, in place of the stage's (or scenario's) preset.
     /// Default `None`.
     pub sensors: Option<SensorModel>,
+    /// How the USVs' routes are planned (stage episodes; a scenario plans its own).
+    pub plan: PlanConfig,
 }
 
 impl Default for WorldConfig {
@@ -65,6 +69,7 @@ impl Default for WorldConfig {
             hull_radius: 1.0,
             spawn_separation: 40.0,
             sensors: None,
+            plan: PlanConfig::default(),
         }
     }
 }
@@ -111,14 +116,22 @@ pub struct Usv {
     pub goal: (f64, f64),
     /// Start position, m.
     pub start: (f64, f64),
+    /// Its route (the mission's waypoints, then the goal) and the active leg, advanced
+    /// every tick on the position its sensor frame reports.
+    pub route: RouteFollower,
     /// Still under way (not terminated).
     pub active: bool,
     /// How it ended.
     pub outcome: Outcome,
-    /// Initial goal distance, m.
+    /// Initial distance to sail along the route, m.
     pub dist0: f64,
-    /// Goal distance / initial goal distance, after the latest tick.
+    /// Distance still to sail along the route / `dist0`, after the latest tick.
     pub dist_norm: f64,
+    /// Sum of `|cross-track distance|` over the ticks under way, m (with `ticks`: the
+    /// mean cross-track error).
+    pub xte_sum: f64,
+    /// Largest `|cross-track distance|` so far, m.
+    pub xte_max: f64,
     /// Ticks under way.
     pub ticks: u32,
     /// Sensor frame sequence.
@@ -135,8 +148,30 @@ pub struct Usv {
 }
 
 impl Usv {
-    /// A USV under way at `state`, bound from `start` to `goal`.
-    pub fn new(state: VesselState, start: (f64, f64), goal: (f64, f64), cruise: f64) -> Self {
+    /// A USV under way at `state`, bound from `start` by `waypoints` to `goal`.
+    pub fn new(
+        state: VesselState,
+        start: (f64, f64),
+        waypoints: &[(f64, f64)],
+        goal: (f64, f64),
+        cruise: f64,
+    ) -> Self {
+        let mut wps = [Waypoint::default(); MAX_WAYPOINTS];
+        for (slot, &(x, y)) in wps.iter_mut().zip(waypoints) {
+            *slot = Waypoint {
+                x: x as f32,
+                y: y as f32,
+            };
+        }
+        let route = RouteFollower::start(
+            state.x as f32,
+            state.y as f32,
+            wps.get(..waypoints.len().min(MAX_WAYPOINTS)).unwrap_or(&[]),
+            Waypoint {
+                x: goal.0 as f32,
+                y: goal.1 as f32,
+            },
+        );
         Self {
             state,
             ctrl: Controller::default(),
@@ -146,10 +181,13 @@ impl Usv {
             },
             goal,
             start,
+            route,
             active: true,
             outcome: Outcome::Running,
-            dist0: dist(goal.0 - start.0, goal.1 - start.1).max(1.0),
+            dist0: f64::from(route.remaining(state.x as f32, state.y as f32)).max(1.0),
             dist_norm: 1.0,
+            xte_sum: 0.0,
+            xte_max: 0.0,
             ticks: 0,
             seq: 0,
             min_pass: f64::INFINITY,
@@ -222,6 +260,8 @@ pub struct World {
     pub(crate) boundary_dirs: [(f64, f64); portpilot_protocol::BOUNDARY_DIRS],
     /// Unit vectors (world axes) through the centres of the radar picture's cells.
     pub(crate) cell_dirs: [(f64, f64); crate::sensors::PICTURE_CELLS],
+    /// The route planner's search arrays, sized to the map at construction.
+    planner: routing::Planner,
 }
 
 /// A vessel seen by the others: position, velocity, heading, radius.
@@ -246,7 +286,14 @@ impl World {
             .sensors
             .or_else(|| SensorModel::preset(&stage.sensors))
             .unwrap_or_default();
-        let n_points = n_vessels + stage.extra_buoys + map.obstacles().len() + 8;
+        let pool = harbour::pool_of(&stage.map).unwrap_or(&[]);
+        let most_obstacles = pool
+            .iter()
+            .map(|m| m.obstacles().len())
+            .chain([map.obstacles().len()])
+            .max()
+            .unwrap_or(0);
+        let n_points = n_vessels + stage.extra_buoys + most_obstacles + 8;
         let mut w = Self {
             map,
             stage: stage.clone(),
@@ -280,8 +327,13 @@ impl World {
                 let theta = (c as f64 + 0.5) * crate::sensors::CELL_WIDTH;
                 (theta.cos(), theta.sin())
             }),
+            planner: routing::Planner::new(),
             cfg,
         };
+        w.planner.reserve(&w.map);
+        for m in pool {
+            w.planner.reserve(m);
+        }
         w.reset(seed);
         w
     }
@@ -339,6 +391,12 @@ impl World {
         if let Some(sc) = self.scenario.clone() {
             self.place_scenario(&sc);
         } else {
+            // A generated-harbour stage sails a harbour of its pool each episode.
+            if let Some(m) = harbour::pool_of(&self.stage.map)
+                .and_then(|pool| harbour::draw(pool, &mut self.rng))
+            {
+                self.map = m;
+            }
             for _ in 0..self.stage.usvs {
                 self.spawn_usv();
             }
@@ -423,7 +481,9 @@ impl World {
         let map = Arc::clone(&self.map);
         let routes = map.routes();
         let [lo, hi] = self.stage.route_m;
-        let mut best: Option<((f64, f64), (f64, f64))> = None;
+        // (start, goal, route) of the draw kept so far.
+        type Draw = ((f64, f64), (f64, f64), routing::Plan);
+        let mut best: Option<Draw> = None;
         for attempt in 0..200 {
             let Some(route) = routes.get(self.rng.random_range(0..routes.len().max(1))) else {
                 break;
@@ -452,14 +512,23 @@ impl World {
             if !separated {
                 continue;
             }
-            if (lo..=hi).contains(&len) || attempt > 150 {
-                best = Some((s, g));
+            let in_range = (lo..=hi).contains(&len);
+            if !(in_range || attempt > 150 || best.is_none()) {
+                continue;
+            }
+            // A start and goal no route joins are drawn again.
+            let Ok(plan) = self.planner.plan(&map, s, g, &self.cfg.plan) else {
+                continue;
+            };
+            best = Some((s, g, plan));
+            if in_range || attempt > 150 {
                 break;
             }
-            best.get_or_insert((s, g));
         }
-        let Some((s, g)) = best else { return };
-        let bearing = (g.1 - s.1).atan2(g.0 - s.0);
+        let Some((s, g, plan)) = best else { return };
+        let waypoints = plan.waypoints();
+        let first = waypoints.first().copied().unwrap_or(g);
+        let bearing = (first.1 - s.1).atan2(first.0 - s.0);
         let psi = traffic::wrap_pi(bearing + self.rng.random_range(-0.25..0.25));
         let state = VesselState {
             x: s.0,
@@ -468,7 +537,8 @@ impl World {
             u: self.cfg.cruise_speed,
             ..VesselState::default()
         };
-        self.usvs.push(Usv::new(state, s, g, self.cfg.cruise_speed));
+        self.usvs
+            .push(Usv::new(state, s, waypoints, g, self.cfg.cruise_speed));
     }
 
     fn place_scenario(&mut self, sc: &Scenario) {
@@ -480,8 +550,13 @@ impl World {
                 u: self.cfg.cruise_speed,
                 ..VesselState::default()
             };
-            self.usvs
-                .push(Usv::new(state, u.start, u.goal, self.cfg.cruise_speed));
+            self.usvs.push(Usv::new(
+                state,
+                u.start,
+                &u.waypoints,
+                u.goal,
+                self.cfg.cruise_speed,
+            ));
         }
         for t in &sc.targets {
             let mut tg = Target::new(
@@ -566,8 +641,11 @@ impl World {
         }
         let behaviour = self.pick_behaviour();
         let cruise = self.cfg.cruise_speed;
-        let theta = (usv.goal.1 - usv.start.1).atan2(usv.goal.0 - usv.start.0);
-        let route_time = usv.dist0 / cruise;
+        // Encounters are staged on the first leg of the route.
+        let first = usv.route.active_point();
+        let (fx, fy) = (f64::from(first.x), f64::from(first.y));
+        let theta = (fy - usv.start.1).atan2(fx - usv.start.0);
+        let route_time = dist(fx - usv.start.0, fy - usv.start.1).max(1.0) / cruise;
         let leg = traffic::Leg {
             x: usv.start.0,
             y: usv.start.1,
@@ -818,8 +896,14 @@ impl World {
             } else {
                 Outcome::Running
             };
-            let dist_norm = dist(u.goal.0 - x, u.goal.1 - y) / u.dist0;
-            let psi_d = (u.goal.1 - y).atan2(u.goal.0 - x);
+            // The route on the position the vessel's frame reports.
+            let mut route = u.route;
+            let (fx, fy) = (x as f32, y as f32);
+            route.update(fx, fy);
+            let dist_norm = f64::from(route.remaining(fx, fy)) / u.dist0;
+            let xte = f64::from(route.cross_track(fx, fy).abs());
+            let aim = route.active_point();
+            let psi_d = (f64::from(aim.y) - y).atan2(f64::from(aim.x) - x);
             let terms = RewardTerms {
                 yaw: reward::heading(&cfg, u.state.psi, psi_d),
                 dist: reward::progress(&cfg, u.dist_norm, dist_norm),
@@ -838,7 +922,10 @@ impl World {
             }
             if let Some(u) = self.usvs.get_mut(i) {
                 u.terms = terms;
+                u.route = route;
                 u.dist_norm = dist_norm;
+                u.xte_sum += xte;
+                u.xte_max = u.xte_max.max(xte);
                 u.ticks += 1;
                 u.min_pass = u.min_pass.min(nearest);
                 u.min_domain = u.min_domain.min(nearest_domain);

@@ -36,7 +36,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn batch_steps_do_not_allocate() {
-    for name in ["1b", "3"] {
+    for name in ["1b", "1c", "3"] {
         let st = stage::by_name(name).unwrap();
         let m = Arc::new(map::builtin(&st.map).unwrap());
         // Two threads: the worker path is covered too.

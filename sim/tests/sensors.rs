@@ -202,7 +202,7 @@ fn the_tracker_meets_its_bounds_on_the_clean_and_full_presets() {
         three,
         Arc::new(map::builtin(&three.map).unwrap()),
         None,
-        4,
+        6,
         21,
     );
     println!("{q1:?}\n{q3:?}");

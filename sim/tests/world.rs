@@ -28,6 +28,8 @@ fn every_stage_spawns_every_vessel_in_clear_water_without_overlaps() {
         let mut targets_spawned = 0;
         for seed in 0..40 {
             w.reset(seed);
+            // A generated-harbour stage draws its harbour at reset.
+            let m = Arc::clone(&w.map);
             assert_eq!(w.usvs.len(), st.usvs, "stage {} seed {seed}", st.name);
             targets_spawned += w.targets.len();
             let mut pts: Vec<(f64, f64)> = w.usvs.iter().map(|u| (u.state.x, u.state.y)).collect();
@@ -87,8 +89,9 @@ fn every_scripted_encounter_is_a_real_conflict() {
                 let (kind, k) = t.scripted.unwrap();
                 counts[kind.index()] += 1;
                 let u = &w.usvs[k];
-                // Had the USV kept its initial route course at cruise speed:
-                let theta = (u.goal.1 - u.start.1).atan2(u.goal.0 - u.start.0);
+                // Had the USV kept the course of its route's first leg at cruise speed:
+                let aim = u.route.active_point();
+                let theta = (f64::from(aim.y) - u.start.1).atan2(f64::from(aim.x) - u.start.0);
                 let (uvx, uvy) = (
                     cfg.cruise_speed * theta.cos(),
                     cfg.cruise_speed * theta.sin(),
@@ -315,18 +318,14 @@ fn sensing_sees_targets_as_tracks_and_radar_returns() {
                 let d = t.dx.hypot(t.dy);
                 assert!(d <= RADAR_MAX_RANGE_M);
                 assert!(t.pos_sigma_m > 0.0 && t.vel_sigma_m_s > 0.0, "{t:?}");
-                // The track points at some vessel, within its estimation error.
+                // The track points at some vessel, within its estimation error: one under
+                // way, or one whose voyage just ended where it lies (its track coasts
+                // until the tracker deletes it).
                 let hit = w
                     .targets
                     .iter()
-                    .filter(|v| v.active)
                     .map(|v| (v.x, v.y))
-                    .chain(
-                        w.usvs
-                            .iter()
-                            .filter(|o| o.active)
-                            .map(|o| (o.state.x, o.state.y)),
-                    )
+                    .chain(w.usvs.iter().map(|o| (o.state.x, o.state.y)))
                     .any(|(x, y)| {
                         ((x - u.state.x) as f32 - t.dx).hypot((y - u.state.y) as f32 - t.dy) < 15.0
                     });

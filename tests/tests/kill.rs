@@ -59,7 +59,7 @@ fn config(dir: &Path, updates: u64) -> PathBuf {
         format!(
             "total_steps = {}\nn_envs = 2\nbuffer_size = 2048\nbatch_size = 512\nepochs = 2\n\
              hidden = 16\nencoder = 16\nfc = [16, 16]\nthreads = 1\ncheckpoint_every = 1\n\
-             advance_window = 8\nstage_episode_budget = [6, 6, 6, 6]\n",
+             advance_window = 8\nstage_episode_budget = [6, 6, 6, 6, 6]\n",
             updates * 2048
         ),
     )

@@ -12,7 +12,7 @@
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
 use portpilot_protocol::frame::body_to_world;
 use portpilot_protocol::observation::TRACK_FEATURES;
-use portpilot_protocol::{ActionSpec, MAX_TRACKS, Mission, OBS_DIM, SensorFrame, WireMessage};
+use portpilot_protocol::{ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, WireMessage};
 use portpilot_sim::batch::Batch;
 use portpilot_sim::map;
 use portpilot_sim::sensors::{AisClass, SensorModel};
@@ -21,12 +21,12 @@ use portpilot_sim::world::{World, WorldConfig};
 use portpilot_trainer::net::ParamArena;
 use std::sync::Arc;
 
-/// Normalised actions that steer every USV of the batch for its goal at cruise speed.
+/// Normalised actions that steer every USV of the batch along its route at cruise speed.
 fn goal_actions(b: &Batch, spec: &ActionSpec, out: &mut [f32]) {
-    for (a, f) in b.frames.iter().enumerate() {
+    for (a, (f, r)) in b.frames.iter().zip(&b.routes).enumerate() {
         let o = &f.own;
-        let err =
-            portpilot_protocol::frame::wrap_pi((f.goal_y - o.y).atan2(f.goal_x - o.x) - o.psi);
+        let aim = r.active_point();
+        let err = portpilot_protocol::frame::wrap_pi((aim.y - o.y).atan2(aim.x - o.x) - o.psi);
         let act = spec.from_demands((0.8 * err).clamp(-0.35, 0.35), 2.0);
         out[2 * a] = act[0];
         out[2 * a + 1] = act[1];
@@ -66,7 +66,7 @@ fn blind_sensors_leave_no_tracks_however_close_the_vessels_come() {
             assert!(b.tracks[a].iter().all(|t| !t.valid), "{:?}", b.tracks[a]);
             let o = &b.obs[a * OBS_DIM..(a + 1) * OBS_DIM];
             assert!(
-                o[6..6 + TRACK_FEATURES * MAX_TRACKS]
+                o[9..9 + TRACK_FEATURES * MAX_TRACKS]
                     .iter()
                     .all(|&v| v == 0.0),
                 "track features of a blind USV are not zero"
@@ -129,16 +129,16 @@ fn the_autopilot_fed_wire_bytes_holds_the_tracks_training_observed() {
             // A new episode's orders before its first frame, as the simulator node gives.
             if ap.mission().is_none_or(|m| m.mission != f.mission) {
                 let issue = ap.mission().map_or(1, |m| m.issue + 1);
-                ap.set_mission(&Mission::direct(
-                    f.vessel_id,
-                    issue,
-                    f.mission,
-                    f.goal_x,
-                    f.goal_y,
-                ));
+                ap.set_mission(&b.routes[a].mission(f.vessel_id, issue, f.mission));
             }
             f.encode(&mut wire).unwrap();
             ap.tick_on_arrival(&wire);
+            // The same route, on the same leg, as the simulator's.
+            assert_eq!(
+                ap.route(),
+                Some(&b.routes[a]),
+                "slot {a}: route and active leg"
+            );
             let bits = |t: &[portpilot_protocol::Track; MAX_TRACKS]| {
                 t.iter()
                     .flat_map(|t| {

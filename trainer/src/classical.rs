@@ -71,7 +71,7 @@ use portpilot_protocol::frame::{body_to_world, world_to_body, wrap_pi};
 use portpilot_protocol::messages::RADAR_SECTOR_WIDTH;
 use portpilot_protocol::{
     ACTION_DIM, ActionSpec, BOUNDARY_DIRS, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTORS,
-    SensorFrame, TICK_PERIOD_S, Track,
+    RouteFollower, SensorFrame, TICK_PERIOD_S, Track,
 };
 
 /// Course offsets from the goal bearing in the candidate set: every 15 deg around the
@@ -352,33 +352,40 @@ impl VoPilot {
         &mut self,
         agent: usize,
         frame: &SensorFrame,
+        route: &RouteFollower,
         tracks: &[Track; MAX_TRACKS],
     ) -> Decision {
         let mut scratch = Memory::default();
         let mem = self.memory.get_mut(agent).unwrap_or(&mut scratch);
-        decide(&self.params, &self.spec, frame, tracks, mem)
+        decide(&self.params, &self.spec, frame, route, tracks, mem)
     }
 
-    /// The normalised action of every slot for its frame and tracks, written to
-    /// `actions [slots, ACTION_DIM]`, and in `clear [slots]` whether the goal bearing was
-    /// clear of land and obstacles (zero [`Decision::goal_ground_cost`]); a slot whose
-    /// `first` is set forgets its memory first. The slots are split into `threads`
-    /// contiguous parts decided on scoped threads; a decision reads only its own frame and
-    /// slot memory, so every split gives the same result.
+    /// The normalised action of every slot for its frame, route and tracks in `input`,
+    /// written to `actions [slots, ACTION_DIM]`, and in `clear [slots]` whether the goal
+    /// bearing was clear of land and obstacles (zero [`Decision::goal_ground_cost`]); a
+    /// slot whose `first` is set forgets its memory first. The slots are split into
+    /// `threads` contiguous parts decided on scoped threads; a decision reads only its own
+    /// frame and slot memory, so every split gives the same result.
     pub fn act_split(
         &mut self,
-        frames: &[SensorFrame],
-        tracks: &[[Track; MAX_TRACKS]],
+        input: &PilotInput<'_>,
         first: &[bool],
         actions: &mut [f32],
         clear: &mut [bool],
         threads: usize,
     ) {
-        let n = self.memory.len().min(frames.len()).min(tracks.len());
+        let (frames, routes, tracks) = (input.frames, input.routes, input.tracks);
+        let n = self
+            .memory
+            .len()
+            .min(frames.len())
+            .min(tracks.len())
+            .min(routes.len());
         let part = n.div_ceil(threads.max(1)).max(1);
         let (params, spec) = (&self.params, &self.spec);
         let work = |mem: &mut [Memory],
                     frames: &[SensorFrame],
+                    routes: &[RouteFollower],
                     tracks: &[[Track; MAX_TRACKS]],
                     first: &[bool],
                     out: &mut [f32],
@@ -391,10 +398,11 @@ impl VoPilot {
                 if first.get(k).copied().unwrap_or(false) {
                     *m = Memory::default();
                 }
-                let (Some(f), Some(t)) = (frames.get(k), tracks.get(k)) else {
+                let (Some(f), Some(r), Some(t)) = (frames.get(k), routes.get(k), tracks.get(k))
+                else {
                     continue;
                 };
-                let d = decide(params, spec, f, t, m);
+                let d = decide(params, spec, f, r, t, m);
                 out.copy_from_slice(&spec.from_demands(d.yaw_rate, d.surge));
                 *clear = d.goal_ground_cost <= 0.0;
             }
@@ -406,16 +414,17 @@ impl VoPilot {
                 .unwrap_or_default()
                 .chunks_mut(part)
                 .zip(frames.chunks(part))
+                .zip(routes.chunks(part))
                 .zip(tracks.chunks(part))
                 .zip(first.chunks(part))
                 .zip(actions.chunks_mut(part * ACTION_DIM))
                 .zip(clear.chunks_mut(part));
             let own = parts.next();
-            for (((((m, f), t), fi), out), cl) in parts {
-                sc.spawn(move || work(m, f, t, fi, out, cl));
+            for ((((((m, f), r), t), fi), out), cl) in parts {
+                sc.spawn(move || work(m, f, r, t, fi, out, cl));
             }
-            if let Some((((((m, f), t), fi), out), cl)) = own {
-                work(m, f, t, fi, out, cl);
+            if let Some(((((((m, f), r), t), fi), out), cl)) = own {
+                work(m, f, r, t, fi, out, cl);
             }
         });
     }
@@ -433,14 +442,15 @@ impl Pilot for VoPilot {
     }
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
-        for (a, ((frame, tracks), out)) in input
+        for (a, (((frame, route), tracks), out)) in input
             .frames
             .iter()
+            .zip(input.routes)
             .zip(input.tracks)
             .zip(actions.chunks_exact_mut(ACTION_DIM))
             .enumerate()
         {
-            let d = self.decide(a, frame, tracks);
+            let d = self.decide(a, frame, route, tracks);
             out.copy_from_slice(&self.spec.from_demands(d.yaw_rate, d.surge));
         }
     }
@@ -738,12 +748,15 @@ fn decide(
     p: &VoParams,
     spec: &ActionSpec,
     frame: &SensorFrame,
+    route: &RouteFollower,
     tracks: &[Track; MAX_TRACKS],
     mem: &mut Memory,
 ) -> Decision {
     let own = own_motion(frame);
     let psi = frame.own.psi;
-    let (gx, gy) = (frame.goal_x - frame.own.x, frame.goal_y - frame.own.y);
+    // The "goal" is the active leg's end: the route, not the straight line.
+    let aim = route.active_point();
+    let (gx, gy) = (aim.x - frame.own.x, aim.y - frame.own.y);
     let goal_course = gy.atan2(gx);
     let mut targets = prepare_targets(p, frame, tracks, mem, own);
     let (returns, n_ret) = obstacle_returns(frame, tracks);
@@ -830,12 +843,14 @@ impl Pilot for GoalSeeker {
     fn reset(&mut self, _agent: usize) {}
 
     fn act(&mut self, input: &PilotInput<'_>, actions: &mut [f32]) {
-        for (frame, out) in input
+        for ((frame, route), out) in input
             .frames
             .iter()
+            .zip(input.routes)
             .zip(actions.chunks_exact_mut(ACTION_DIM))
         {
-            let (gx, gy) = (frame.goal_x - frame.own.x, frame.goal_y - frame.own.y);
+            let aim = route.active_point();
+            let (gx, gy) = (aim.x - frame.own.x, aim.y - frame.own.y);
             let cruise = self.params.cruise_mps.min(self.spec.surge_max);
             let (yaw, surge) = steer(
                 &self.params,

@@ -102,8 +102,8 @@ pub struct TrainConfig {
     pub advance_success: f64,
     /// Episodes of the moving window that gates advancement. Paper: 100.
     pub advance_window: usize,
-    /// Episode budget per curriculum stage (1a, 1b, 2a, 2b; the last stage runs to the end).
-    pub stage_episode_budget: [u64; 4],
+    /// Episode budget per curriculum stage (1a, 1b, 1c, 2a, 2b; the last stage runs to the end).
+    pub stage_episode_budget: [u64; 5],
     /// Fraction of the worlds that, once the curriculum reaches its last stage, keep
     /// running earlier stages (`rehearse`, in turn), so the shared policy does not
     /// forget them (rehearsal). 0 disables. Default 0.5 (`docs/stage2.md`: it takes
@@ -170,9 +170,9 @@ impl Default for TrainConfig {
             fixed_stage: "3".to_string(),
             advance_success: 0.8,
             advance_window: 100,
-            stage_episode_budget: [2000, 2000, 3000, 3000],
+            stage_episode_budget: [2000, 2000, 2000, 3000, 3000],
             rehearsal: 0.5,
-            rehearse: vec!["2b".to_string()],
+            rehearse: vec!["2b".to_string(), "1c".to_string()],
             checkpoint_every: 10,
             teacher_coef: 1.0,
             teacher_final: 1.0,
@@ -449,7 +449,7 @@ mod tests {
             ("encoder = 9000", "`encoder` = 9000"),
             ("n_envs = 0", "`n_envs` = 0"),
             (
-                "stage_episode_budget = [1, 0, 1, 1]",
+                "stage_episode_budget = [1, 0, 1, 1, 1]",
                 "`stage_episode_budget[1]` = 0",
             ),
             ("[reward]\nlambda_prox = nan", "`reward.lambda_prox` = NaN"),

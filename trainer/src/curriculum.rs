@@ -126,7 +126,7 @@ mod tests {
     fn advances_on_proficiency_and_on_budget() {
         let cfg = TrainConfig {
             advance_window: 10,
-            stage_episode_budget: [1000, 25, 1000, 1000],
+            stage_episode_budget: [1000, 25, 1000, 1000, 1000],
             ..TrainConfig::default()
         };
         let mut s = Scheduler::new(&cfg);
@@ -150,13 +150,13 @@ mod tests {
         }
         assert!((s.success_rate() - 0.5).abs() < 0.11);
         assert_eq!(s.maybe_advance(), Some(AdvanceReason::Budget));
-        assert_eq!(s.stage(), "2a");
+        assert_eq!(s.stage(), "1c");
         // 7 of 10 is below 80 %.
         for k in 0..10 {
             s.record(k < 7, false);
         }
         assert_eq!(s.maybe_advance(), None);
-        s.current = 4;
+        s.current = 5;
         assert!(s.is_last());
         for _ in 0..100 {
             s.record(true, false);

@@ -23,7 +23,8 @@ use anyhow::Context;
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
 use portpilot_protocol::policy::{Expect, Policy};
 use portpilot_protocol::{
-    ACTION_DIM, ActionSpec, MAX_TRACKS, Mission, OBS_DIM, SensorFrame, Track, WireMessage,
+    ACTION_DIM, ActionSpec, MAX_TRACKS, Mission, OBS_DIM, RouteFollower, SensorFrame, Track,
+    WireMessage,
 };
 use portpilot_sim::batch::Batch;
 use portpilot_sim::metrics::{Summary, Tally, UsvEpisode};
@@ -70,6 +71,8 @@ pub struct PilotInput<'a> {
     pub frames: &'a [SensorFrame],
     /// The onboard tracker's tracks the observations were built from, `[agents]`.
     pub tracks: &'a [[Track; MAX_TRACKS]],
+    /// The routes (and active legs) the observations were built from, `[agents]`.
+    pub routes: &'a [RouteFollower],
 }
 
 /// A controller that drives every USV of an evaluation batch, one tick at a time.
@@ -180,9 +183,10 @@ impl Pilot for OnboardPilot {
             if f.seq != 0 && given.is_none_or(|(number, _)| number != f.mission) {
                 // A new episode: its orders, before its first frame.
                 let issue = given.map_or(1, |(_, issue)| issue + 1);
+                let route = input.routes.get(a).copied().unwrap_or_default();
                 let m = Mission {
                     stamp_ns: f.stamp_ns,
-                    ..Mission::direct(f.vessel_id, issue, f.mission, f.goal_x, f.goal_y)
+                    ..route.mission(f.vessel_id, issue, f.mission)
                 };
                 if m.encode(&mut self.mission_wire).is_ok() {
                     ap.mission_bytes(&self.mission_wire);
@@ -498,6 +502,7 @@ pub fn evaluate_pilot<P: Pilot>(
             obs: &batch.obs[..n * OBS_DIM],
             frames: &batch.frames[..n],
             tracks: &batch.tracks[..n],
+            routes: &batch.routes[..n],
         };
         pilot.act(&input, &mut actions);
         if pilot.physical() {

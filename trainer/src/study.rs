@@ -233,7 +233,7 @@ fn quick_recurrent(c: &mut TrainConfig) {
     c.fc = [16, 16];
     c.n_envs = 4;
     c.advance_window = 8;
-    c.stage_episode_budget = [4, 4, 4, 4];
+    c.stage_episode_budget = [4, 4, 4, 4, 4];
     c.checkpoint_every = 2;
 }
 

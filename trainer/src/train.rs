@@ -19,7 +19,7 @@ use crate::checkpoint::{self, Checkpoint, NetState, RunState};
 use crate::classical::{VoParams, VoPilot};
 use crate::config::{PolicySharing, TrainConfig};
 use crate::curriculum::Scheduler;
-use crate::eval::SALT_TRAIN;
+use crate::eval::{PilotInput, SALT_TRAIN};
 use crate::net::{InitConfig, ParamArena, TensorId, gaussian, reset_state};
 use crate::ppo::{LossConfig, Rollout, UpdateStats, Updater, compute_gae};
 use crate::sharing::{PartitionedStep, SlotPartition};
@@ -488,8 +488,12 @@ impl Run {
                     // or everywhere with `teacher_near_land`.
                     let labelled = &mut r.teacher_valid[row..row + n];
                     vo.act_split(
-                        &batch.frames,
-                        &batch.tracks,
+                        &PilotInput {
+                            obs: &batch.obs,
+                            frames: &batch.frames,
+                            tracks: &batch.tracks,
+                            routes: &batch.routes,
+                        },
                         &batch.first,
                         &mut r.teacher[row * ACTION_DIM..(row + n) * ACTION_DIM],
                         labelled,

@@ -5,13 +5,18 @@
 
 use portpilot_onboard::colreg::Encounter;
 use portpilot_protocol::messages::OwnState;
-use portpilot_protocol::{ActionSpec, MAX_TRACKS, SensorFrame, Track};
+use portpilot_protocol::{ActionSpec, MAX_TRACKS, RouteFollower, SensorFrame, Track};
 use portpilot_sim::metrics::Summary;
 use portpilot_sim::world::WorldConfig;
 use portpilot_trainer::classical::{GoalSeeker, VoParams, VoPilot};
-use portpilot_trainer::eval::{Pilot, Source, evaluate_pilot};
+use portpilot_trainer::eval::{Pilot, PilotInput, Source, evaluate_pilot};
 use std::f32::consts::FRAC_PI_2;
 use std::sync::Arc;
+
+/// The direct route to a frame's goal from where its vessel is.
+fn direct(f: &SensorFrame) -> RouteFollower {
+    RouteFollower::direct(f.own.x, f.own.y, f.goal_x, f.goal_y)
+}
 
 fn run<P: Pilot>(
     make: impl FnOnce(usize) -> anyhow::Result<P>,
@@ -115,7 +120,7 @@ fn head_on_turns_to_starboard_even_when_port_is_geometrically_shorter() {
         let f = northbound();
         let tracks = one(track(dx, 120.0, 0.0, -2.0));
         let mut pilot = VoPilot::new(VoParams::default(), ActionSpec::default(), 1);
-        let d = pilot.decide(0, &f, &tracks);
+        let d = pilot.decide(0, &f, &direct(&f), &tracks);
         assert_eq!(d.roles[0], Encounter::HeadOn, "dx {dx}");
         assert!(d.yaw_rate < 0.0, "dx {dx}: yaw rate {}", d.yaw_rate);
         assert!(
@@ -133,7 +138,7 @@ fn give_way_crossing_passes_astern_and_stand_on_keeps_course() {
     let f = northbound();
     let tracks = one(track(100.0, 100.0, -2.0, 0.0));
     let mut pilot = VoPilot::new(VoParams::default(), ActionSpec::default(), 1);
-    let d = pilot.decide(0, &f, &tracks);
+    let d = pilot.decide(0, &f, &direct(&f), &tracks);
     assert_eq!(d.roles[0], Encounter::CrossingGiveWay);
     assert!(
         d.course < FRAC_PI_2 - 15f32.to_radians() || d.speed <= 1.2,
@@ -146,7 +151,7 @@ fn give_way_crossing_passes_astern_and_stand_on_keeps_course() {
     let f = northbound();
     let tracks = one(track(-100.0, 100.0, 2.0, 0.0));
     let mut pilot = VoPilot::new(VoParams::default(), ActionSpec::default(), 1);
-    let d = pilot.decide(0, &f, &tracks);
+    let d = pilot.decide(0, &f, &direct(&f), &tracks);
     assert_eq!(d.roles[0], Encounter::CrossingStandOn);
     assert!((d.course - FRAC_PI_2).abs() < 1e-3, "course {}", d.course);
     assert!((d.speed - 2.0).abs() < 1e-3, "speed {}", d.speed);
@@ -176,6 +181,7 @@ fn split_labelling_equals_one_slot_at_a_time_whatever_the_split() {
             ..northbound()
         })
         .collect();
+    let routes: Vec<RouteFollower> = frames.iter().map(direct).collect();
     let tracks: Vec<[Track; MAX_TRACKS]> = (0..5)
         .map(|k| {
             let k = k as f32;
@@ -190,7 +196,7 @@ fn split_labelling_equals_one_slot_at_a_time_whatever_the_split() {
             if tick == 3 && a == 2 {
                 reference.reset(a);
             }
-            let d = reference.decide(a, &frames[a], &tracks[a]);
+            let d = reference.decide(a, &frames[a], &routes[a], &tracks[a]);
             want.extend(spec.from_demands(d.yaw_rate, d.surge));
         }
     }
@@ -201,7 +207,13 @@ fn split_labelling_equals_one_slot_at_a_time_whatever_the_split() {
             let first: Vec<bool> = (0..5).map(|a| tick == 3 && a == 2).collect();
             let mut out = vec![f32::NAN; 5 * portpilot_protocol::ACTION_DIM];
             let mut clear = vec![false; 5];
-            vo.act_split(&frames, &tracks, &first, &mut out, &mut clear, threads);
+            let input = PilotInput {
+                obs: &[],
+                frames: &frames,
+                tracks: &tracks,
+                routes: &routes,
+            };
+            vo.act_split(&input, &first, &mut out, &mut clear, threads);
             got.extend(out);
         }
         assert_eq!(got, want, "{threads} threads");

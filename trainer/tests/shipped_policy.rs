@@ -34,6 +34,8 @@ fn shipped_policy_navigates_every_stage() {
         ("1", 64, 0.9, 0.06),
         ("2", 64, 0.8, 0.15),
         ("3", 64, 0.8, 0.15),
+        // Generated harbours no training run has seen.
+        ("harbours", 64, 0.85, 0.1),
     ] {
         let st = portpilot_sim::stage::by_name(stage).unwrap();
         let (s, _) = evaluate(
@@ -51,6 +53,36 @@ fn shipped_policy_navigates_every_stage() {
             "stage {stage}: success {:.3}, collision {:.3}",
             s.success_rate,
             s.collision_rate
+        );
+    }
+}
+
+#[test]
+fn shipped_policy_follows_its_route_through_hand_drawn_harbours() {
+    // Harbours no run has trained in, where the straight line to the goal crosses land:
+    // the route leads through the entrance, between the piers, round the bends.
+    let p = shipped();
+    for name in ["dogleg_entrance", "pier_basins", "bend_channel"] {
+        let path = format!(
+            "{}/../sim/scenarios/harbours/{name}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let sc = portpilot_sim::scenario::from_file(std::path::Path::new(&path)).unwrap();
+        let (s, _) = evaluate(
+            &p,
+            &Source::Scenario(std::sync::Arc::new(sc)),
+            8,
+            2026,
+            2,
+            &WorldConfig::default(),
+        )
+        .unwrap();
+        assert!(
+            s.success_rate >= 0.85 && s.groundings == 0 && s.leg_progress >= Some(0.9),
+            "{name}: success {:.3}, groundings {}, legs {:?}",
+            s.success_rate,
+            s.groundings,
+            s.leg_progress
         );
     }
 }

@@ -30,11 +30,32 @@
 //!   [`RADAR_MAX_RANGE_M`] and every ray at [`BOUNDARY_MAX_RANGE_M`] ("no return"). A HIL
 //!   setup must fill them from a radar/lidar bridge or the map's ray caster before the
 //!   frame is published, or accept that the shield sees no land.
-//! * `goal_x, goal_y`: not an NMEA quantity; set by [`NmeaBridge::set_goal`].
+//! * `goal_x, goal_y`: the current mission's goal: set by [`NmeaBridge::set_goal`], or
+//!   the last waypoint of a route received from the vessel (RTE over WPL, below).
 //! * `mission`: the number of the bridge's [`Mission`] ([`NmeaBridge::mission`]): the
-//!   bridge is its vessel's mission authority, and for now its orders are the
-//!   configured goal. Each [`NmeaBridge::set_goal`] issues a new mission (number and
-//!   issue +1), which the bridge process puts on the vessel's mission key.
+//!   bridge is its vessel's mission authority. Its orders are the configured goal
+//!   (straight there) or the latest accepted route. Each [`NmeaBridge::set_goal`], and
+//!   each accepted route that differs from the current orders, issues a new mission
+//!   (number and issue +1), which the bridge process puts on the vessel's mission key.
+//!
+//! # Voyage plan from the vessel (WPL, RTE)
+//!
+//! A chart plotter sends its waypoints as WPL (identifier, latitude, longitude) and its
+//! route as RTE sentences (route identifier, waypoint identifiers in order, split over
+//! `total` sentences). WPLs go into a table of
+//! [`MAX_STORED_WAYPOINTS`](super::route::MAX_STORED_WAYPOINTS) identifiers (a new one
+//! evicts the one received longest ago, `waypoints_evicted`). RTE sentences are
+//! assembled in order, `1..=total` of one route; when the last arrives and every
+//! waypoint it names is held, the waypoints are projected by the map's origin and the
+//! route becomes the mission: the last waypoint is the goal, the ones before it (at
+//! most [`MAX_WAYPOINTS`]) the mission's `route`. A route identical to the current
+//! orders issues nothing (`routes_unchanged`), so a plotter re-sending its route every
+//! few seconds does not restart the voyage. A route is all or nothing: out of order or
+//! mixed sentences (`route_sequence_error`), an unknown waypoint
+//! (`route_unknown_waypoint`), more than `MAX_WAYPOINTS + 1` waypoints
+//! (`route_too_long`) or a waypoint outside the frames' envelope
+//! (`route_out_of_envelope`) refuse it and leave the current mission in place. See
+//! [`route`](super::route) for the exact rules.
 //!
 //! SensorFrame carries no per-field validity, so [`FrameStatus`] reports which own-ship
 //! inputs were fresh; the publisher should not publish (or the autopilot's failsafe
@@ -43,13 +64,15 @@
 use portpilot_protocol::frame::{heading_from_compass_deg, world_to_body, wrap_2pi};
 use portpilot_protocol::geo::GeoOrigin;
 use portpilot_protocol::messages::{
-    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_AIS_REPORTS, MAX_PLOTS, Mission, OwnState,
-    RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, SensorFrame,
+    AisReport, BOUNDARY_DIRS, BOUNDARY_MAX_RANGE_M, MAX_AIS_REPORTS, MAX_PLOTS, MAX_WAYPOINTS,
+    Mission, OwnState, RADAR_MAX_RANGE_M, RADAR_SECTORS, RadarPlot, RadarScan, SensorFrame,
+    Waypoint,
 };
 
 use super::ais::{AisMessage, AisPosition, Assembly, FragmentAssembler, FragmentError};
 use super::framing::{DEFAULT_MAX_LINE_LEN, LineFramer};
-use super::sentence::{Rejection, Rmc, Sentence, UtcDate, UtcTime, parse_line};
+use super::route::{ResolvedRoute, RouteAssembler, RouteError, RteOutcome, WaypointTable};
+use super::sentence::{Rejection, Rmc, Rte, Sentence, UtcDate, UtcTime, parse_line};
 use super::{KNOT_M_S, NmeaCounters};
 
 /// Bridge parameters. Every field documents its meaning, unit and default.
@@ -91,6 +114,9 @@ pub struct NmeaConfig {
     pub max_extrapolation_s: f64,
     /// Below this speed over ground COG is not used as a heading fallback, m/s. Default 0.5.
     pub cog_heading_min_speed_m_s: f64,
+    /// A multi-sentence route (RTE) whose next sentence does not come within this is
+    /// abandoned, s. Default 5.0 (plotters send a route's sentences back to back).
+    pub route_timeout_s: f64,
 }
 
 impl NmeaConfig {
@@ -112,6 +138,7 @@ impl NmeaConfig {
             extrapolate: true,
             max_extrapolation_s: 30.0,
             cog_heading_min_speed_m_s: 0.5,
+            route_timeout_s: 5.0,
         }
     }
 }
@@ -247,15 +274,46 @@ fn velocity_en(sog: Option<f64>, course_deg: Option<f64>) -> (f64, f64) {
     }
 }
 
+/// The bridge's orders: the current mission's goal and route, its number and issue.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Orders {
+    goal: (f32, f32),
+    /// The waypoints before the goal; unused slots zero.
+    route: [Waypoint; MAX_WAYPOINTS],
+    route_len: usize,
+    /// Number and issue of the current mission (0, 0 until one is issued).
+    mission: (u32, u64),
+}
+
+impl Orders {
+    /// Issues a new mission (number and issue +1) with this goal and route.
+    fn issue(&mut self, goal: (f32, f32), route: [Waypoint; MAX_WAYPOINTS], route_len: usize) {
+        self.goal = goal;
+        self.route = route;
+        self.route_len = route_len.min(MAX_WAYPOINTS);
+        self.mission = (
+            self.mission.0.wrapping_add(1),
+            self.mission.1.saturating_add(1),
+        );
+    }
+
+    /// Whether a mission has been issued and `r` gives the same goal and route, bit for bit.
+    fn same_as(&self, r: &ResolvedRoute) -> bool {
+        let bits = |w: &Waypoint| (w.x.to_bits(), w.y.to_bits());
+        self.mission.1 > 0
+            && self.goal.0.to_bits() == r.goal.0.to_bits()
+            && self.goal.1.to_bits() == r.goal.1.to_bits()
+            && self.route_len == r.route_len
+            && self.route.iter().map(bits).eq(r.route.iter().map(bits))
+    }
+}
+
 /// The NMEA bridge: frames bytes, parses, assembles AIS, keeps the latest state.
 #[derive(Debug, Clone)]
 pub struct NmeaBridge {
     config: NmeaConfig,
     framer: LineFramer,
     core: Core,
-    goal: (f32, f32),
-    /// Number and issue of the current mission (0, 0 until a goal is set).
-    mission: (u32, u64),
     seq: u64,
 }
 
@@ -278,6 +336,14 @@ struct Core {
     pending_ais: Vec<AisTarget>,
     /// Radar target sentences received since the last frame, one per target number.
     pending_plots: Vec<PendingPlot>,
+    /// The map's origin (a copy of the configuration's), for routes.
+    origin: GeoOrigin,
+    /// WPL waypoints by identifier (boxed: a few KB, allocated once).
+    waypoints: Box<WaypointTable>,
+    /// The RTE route being received.
+    routes: RouteAssembler,
+    /// The current mission.
+    orders: Orders,
 }
 
 impl NmeaBridge {
@@ -301,10 +367,17 @@ impl NmeaBridge {
                 require_checksum: config.require_checksum,
                 pending_ais: Vec::with_capacity(MAX_AIS_REPORTS),
                 pending_plots: Vec::with_capacity(MAX_PLOTS),
+                origin: config.origin,
+                waypoints: Box::new(WaypointTable::new()),
+                routes: RouteAssembler::new(s_to_ns(config.route_timeout_s)),
+                orders: Orders {
+                    goal: (0.0, 0.0),
+                    route: [Waypoint::default(); MAX_WAYPOINTS],
+                    route_len: 0,
+                    mission: (0, 0),
+                },
             },
             config,
-            goal: (0.0, 0.0),
-            mission: (0, 0),
             seq: 0,
         }
     }
@@ -334,39 +407,55 @@ impl NmeaBridge {
         self.core.apply_line(now_ns, line)
     }
 
-    /// Abandons incomplete AIS messages past their timeout and deletes targets not heard
-    /// for `target_forget_s`. [`NmeaBridge::fill_frame`] calls it.
+    /// Abandons incomplete AIS messages and routes past their timeouts and deletes
+    /// targets not heard for `target_forget_s`. [`NmeaBridge::fill_frame`] calls it.
     pub fn expire(&mut self, now_ns: u64) {
         let c = &mut self.core;
         c.counters.ais_fragment_error += c.assembler.expire(now_ns);
+        c.counters.route_sequence_error += u64::from(c.routes.expire(now_ns));
         let forget = s_to_ns(self.config.target_forget_s);
         c.targets
             .retain(|t| now_ns.saturating_sub(t.last_seen_ns) <= forget);
     }
 
-    /// Sets the goal written to every frame (world metres; NMEA carries no goal) and
-    /// issues a new mission to it: the frames from now on carry the new number.
+    /// Sets the goal written to every frame (world metres) and issues a new mission
+    /// straight to it (any route is cleared): the frames from now on carry the new
+    /// number. A route received later (RTE) replaces it.
     pub fn set_goal(&mut self, x: f32, y: f32) {
-        self.goal = (x, y);
-        self.mission = (
-            self.mission.0.wrapping_add(1),
-            self.mission.1.saturating_add(1),
-        );
+        self.core
+            .orders
+            .issue((x, y), [Waypoint::default(); MAX_WAYPOINTS], 0);
     }
 
-    /// The current mission: straight to the goal, stamped `now_ns`; what the bridge
-    /// process gives its vessel's autopilot.
+    /// The current mission, stamped `now_ns`: straight to the goal set by
+    /// [`NmeaBridge::set_goal`], or along the latest accepted route (its waypoints but
+    /// the last in `route`, the last as the goal); what the bridge process gives its
+    /// vessel's autopilot.
     pub fn mission(&self, now_ns: u64) -> Mission {
+        let o = &self.core.orders;
         Mission {
             stamp_ns: now_ns,
+            route_len: o.route_len as u32,
+            route: o.route,
             ..Mission::direct(
                 self.config.vessel_id,
-                self.mission.1,
-                self.mission.0,
-                self.goal.0,
-                self.goal.1,
+                o.mission.1,
+                o.mission.0,
+                o.goal.0,
+                o.goal.1,
             )
         }
+    }
+
+    /// The latitude and longitude (degrees) of the waypoint a WPL named `id`, if held.
+    pub fn waypoint(&self, id: &str) -> Option<(f64, f64)> {
+        self.core.waypoints.get(id.as_bytes())
+    }
+
+    /// Waypoints (WPL) held, at most
+    /// [`MAX_STORED_WAYPOINTS`](super::route::MAX_STORED_WAYPOINTS).
+    pub fn waypoint_count(&self) -> usize {
+        self.core.waypoints.len()
     }
 
     /// The counters since construction.
@@ -418,9 +507,9 @@ impl NmeaBridge {
         frame.vessel_id = cfg.vessel_id;
         frame.seq = self.seq;
         frame.stamp_ns = now_ns;
-        frame.goal_x = self.goal.0;
-        frame.goal_y = self.goal.1;
-        frame.mission = self.mission.0;
+        frame.goal_x = c.orders.goal.0;
+        frame.goal_y = c.orders.goal.1;
+        frame.mission = c.orders.mission.0;
         frame.radar = [RADAR_MAX_RANGE_M; RADAR_SECTORS];
         frame.boundary = [BOUNDARY_MAX_RANGE_M; BOUNDARY_DIRS];
         frame.scan = RadarScan::default();
@@ -623,7 +712,8 @@ impl Core {
         }
     }
 
-    /// Applies a parsed sentence; `false` when an AIS fragment was rejected (counted).
+    /// Applies a parsed sentence; `false` when an AIS fragment or an RTE sentence was
+    /// rejected (counted).
     fn apply(&mut self, now_ns: u64, s: Sentence<'_>) -> bool {
         match s {
             Sentence::Hdt { heading_deg } | Sentence::Ths { heading_deg, .. } => {
@@ -671,6 +761,17 @@ impl Core {
                 });
                 true
             }
+            Sentence::Wpl {
+                id,
+                lat_deg,
+                lon_deg,
+            } => {
+                if self.waypoints.insert(id, lat_deg, lon_deg) {
+                    self.counters.waypoints_evicted += 1;
+                }
+                true
+            }
+            Sentence::Rte(rte) => self.apply_rte(now_ns, &rte),
             Sentence::Vdm(f) => {
                 let mut abandoned = 0;
                 let r = self.assembler.push(now_ns, &f, &mut abandoned);
@@ -690,6 +791,38 @@ impl Core {
                         false
                     }
                 }
+            }
+        }
+    }
+
+    /// One RTE sentence: assembled; a complete route that differs from the orders
+    /// becomes the new mission. `false` when the sentence (or its route) was refused.
+    fn apply_rte(&mut self, now_ns: u64, rte: &Rte<'_>) -> bool {
+        let mut abandoned = false;
+        let outcome = self
+            .routes
+            .push(now_ns, rte, &self.waypoints, &self.origin, &mut abandoned);
+        self.counters.route_sequence_error += u64::from(abandoned);
+        match outcome {
+            RteOutcome::Pending => true,
+            RteOutcome::Complete(r) => {
+                if self.orders.same_as(&r) {
+                    self.counters.routes_unchanged += 1;
+                } else {
+                    self.orders.issue(r.goal, r.route, r.route_len);
+                    self.counters.routes_accepted += 1;
+                }
+                true
+            }
+            RteOutcome::Refused(why) => {
+                let field = match why {
+                    RouteError::Sequence => &mut self.counters.route_sequence_error,
+                    RouteError::UnknownWaypoint => &mut self.counters.route_unknown_waypoint,
+                    RouteError::TooLong => &mut self.counters.route_too_long,
+                    RouteError::OutOfEnvelope => &mut self.counters.route_out_of_envelope,
+                };
+                *field += 1;
+                false
             }
         }
     }

@@ -1,6 +1,8 @@
 //! NMEA 0183 bridge between real vessel I/O and the workspace's messages: sentences in
-//! (heading, rate of turn, GNSS fix, AIS), [`SensorFrame`](portpilot_protocol::SensorFrame)
-//! fields out; [`Command`](portpilot_protocol::Command)s in, autopilot sentences out.
+//! (heading, rate of turn, GNSS fix, AIS, the plotter's waypoints and route),
+//! [`SensorFrame`](portpilot_protocol::SensorFrame) fields and the
+//! [`Mission`](portpilot_protocol::Mission) out; [`Command`](portpilot_protocol::Command)s
+//! in, autopilot sentences out.
 //! Invariant: malformed input is counted (one [`NmeaCounters`] field per cause) and dropped;
 //! nothing in this module panics on any byte sequence.
 //!
@@ -12,6 +14,8 @@
 //!   Sentence::Vdm --ais::FragmentAssembler--> payload --ais::decode_payload--> AisMessage
 //!       VDM (other ships) -> target table + AIS reports;  VDO (own ship) -> own-ship fallback fix
 //!   Sentence::{Ttm, Tll} -----------------------------------------> radar plots
+//!   Sentence::Wpl -------------------------------------------------> waypoint table
+//!   Sentence::Rte --route::RouteAssembler--> route --(WPL table, origin)--> Mission
 //! NmeaBridge::fill_frame(now) -> SensorFrame (own state, contacts, radar/boundary = no return)
 //! Command --autopilot::encode_command--> "$INHTC,..." (+ "$PPPLC,..." proprietary)
 //! ```
@@ -27,6 +31,8 @@
 //! | VDM / VDO | AIS radio payload, multi-fragment | message types 1, 2, 3 (class A) and 18 (class B) decoded |
 //! | TTM | target number, distance, bearing (true `T` or relative `R`), distance unit (`K`, `N`, `S`), status | status `L` (lost) = not valid |
 //! | TLL | target number, latitude, longitude, status | status `L` (lost) = not valid |
+//! | WPL | latitude, longitude, waypoint identifier: stored in the waypoint table (64 identifiers, a new one evicts the oldest) | identifier 1..=16 bytes |
+//! | RTE | sentence count and number, `c`/`w`, route identifier, waypoint identifiers: assembled in order; the complete route over known WPLs becomes the mission (last waypoint = goal, at most 16 before it) | see [`route`] |
 //!
 //! Any other well-formed sentence is counted as `unknown_sentence`; decoded AIS messages of
 //! other types as `ais_unsupported_type` (neither is an error of the stream, both are
@@ -50,13 +56,15 @@ pub mod ais;
 pub mod autopilot;
 pub mod bridge;
 pub mod framing;
+pub mod route;
 pub mod sentence;
 
 pub use ais::{AisMessage, AisPosition};
 pub use autopilot::{AutopilotConfig, EncodeError, encode_command, encode_htc, encode_setpoint};
 pub use bridge::{AisTarget, FrameStatus, NmeaBridge, NmeaConfig};
 pub use framing::LineFramer;
-pub use sentence::{Rejection, Sentence, parse_line};
+pub use route::{MAX_ROUTE_WAYPOINTS, MAX_STORED_WAYPOINTS, RouteError};
+pub use sentence::{Rejection, Rte, Sentence, parse_line};
 
 /// Metres per second in one knot (1852 m per hour).
 pub const KNOT_M_S: f64 = 1852.0 / 3600.0;
@@ -69,7 +77,10 @@ pub struct NmeaCounters {
     pub bytes_in: u64,
     /// Sentences that passed every check and were applied. An AIS fragment counts here
     /// when the assembler accepts it; if its message is later abandoned, that counts one
-    /// `ais_fragment_error` as well.
+    /// `ais_fragment_error` as well. Likewise an RTE sentence counts here when the route
+    /// assembler accepts it; the sentence that completes a refused route does not (it
+    /// counts one `route_*` field), and an abandoned route counts one
+    /// `route_sequence_error`.
     pub sentences_ok: u64,
     /// Bytes outside any sentence (before a `$`/`!`/`\` start delimiter); not a rejection.
     pub garbage_bytes: u64,
@@ -108,12 +119,34 @@ pub struct NmeaCounters {
     pub ais_no_motion: u64,
     /// Contacts (AIS reports, radar targets) that did not fit into one frame.
     pub contacts_dropped: u64,
+    /// WPL waypoints evicted from the full table (oldest received first) to store a new
+    /// identifier; not a rejection.
+    pub waypoints_evicted: u64,
+    /// RTE sequence errors, one per fault: a sentence out of order, of another route
+    /// (identifier, `c`/`w` mode or sentence count) than the one being assembled, or with
+    /// no route pending (the pending route, if any, is dropped with it); or an unfinished
+    /// route abandoned (superseded by a new sentence 1, or timed out).
+    pub route_sequence_error: u64,
+    /// Complete routes refused because they name a waypoint no WPL has given.
+    pub route_unknown_waypoint: u64,
+    /// Complete routes refused for naming more than
+    /// [`MAX_ROUTE_WAYPOINTS`](route::MAX_ROUTE_WAYPOINTS) waypoints.
+    pub route_too_long: u64,
+    /// Complete routes refused because a waypoint lies outside the frames' envelope
+    /// ([`MAX_ABS_POSITION_M`](portpilot_protocol::messages::MAX_ABS_POSITION_M) from the
+    /// map origin, either axis).
+    pub route_out_of_envelope: u64,
+    /// Complete routes that became the mission (a new mission issued); not a rejection.
+    pub routes_accepted: u64,
+    /// Complete routes identical to the current mission's (re-sent): no new mission; not
+    /// a rejection.
+    pub routes_unchanged: u64,
 }
 
 impl NmeaCounters {
     /// Sentences (or AIS messages) dropped as malformed: the sum of every rejection field.
     /// `not_valid`, `unknown_sentence` and `ais_unsupported_type` are well-formed input and
-    /// are not included.
+    /// are not included; refused routes (the `route_*` fields) are.
     pub fn malformed(&self) -> u64 {
         self.overlong
             + self.truncated
@@ -124,6 +157,10 @@ impl NmeaCounters {
             + self.unparsable_field
             + self.ais_fragment_error
             + self.ais_payload_error
+            + self.route_sequence_error
+            + self.route_unknown_waypoint
+            + self.route_too_long
+            + self.route_out_of_envelope
     }
 
     /// Increments the field that counts `why`.

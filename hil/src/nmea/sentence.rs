@@ -1,7 +1,13 @@
 //! One NMEA 0183 line -> one typed [`Sentence`]: character check, optional NMEA 4 tag
 //! block, `*hh` checksum, talker-agnostic address, and the fields of HDT, THS, ROT, RMC,
-//! VDM/VDO and the radar's target sentences TTM and TLL. Invariant: every failure is a [`Rejection`] naming its cause; no panics,
-//! no allocation (fields are borrowed from the line).
+//! VDM/VDO, the radar's target sentences TTM and TLL, and the voyage plan's WPL and RTE.
+//! Invariant: every failure is a [`Rejection`] naming its cause; no panics, no allocation
+//! (fields are borrowed from the line).
+
+/// Longest waypoint or route identifier accepted (WPL, RTE), bytes; a longer one is an
+/// unparsable field. Chart plotters name waypoints with a few characters (`001`,
+/// `FAIRWY3`); 16 leave room and keep the bridge's waypoint table fixed-size.
+pub const MAX_IDENT_LEN: usize = 16;
 
 /// Why a line was dropped (each maps to one [`NmeaCounters`](super::NmeaCounters) field).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,6 +100,29 @@ pub struct VdmFragment<'a> {
     pub fill_bits: u8,
 }
 
+/// One RTE sentence: a part of a route's ordered list of waypoint identifiers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rte<'a> {
+    /// Sentences the route is sent in, 1..=99.
+    pub total: u8,
+    /// This sentence's number, 1..=`total`.
+    pub number: u8,
+    /// `w`: the working route (the one being navigated); `c`: a complete route.
+    pub working: bool,
+    /// The route identifier (may be empty), at most [`MAX_IDENT_LEN`] bytes.
+    pub route_id: &'a [u8],
+    /// This sentence's waypoint identifiers as sent, comma-separated: at least one, each
+    /// 1..=[`MAX_IDENT_LEN`] bytes. Iterate them with [`Rte::waypoints`].
+    pub waypoint_list: &'a [u8],
+}
+
+impl<'a> Rte<'a> {
+    /// This sentence's waypoint identifiers, in route order.
+    pub fn waypoints(&self) -> impl Iterator<Item = &'a [u8]> + use<'a> {
+        self.waypoint_list.split(is_comma)
+    }
+}
+
 /// A parsed sentence of a type the bridge uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sentence<'a> {
@@ -140,6 +169,17 @@ pub enum Sentence<'a> {
         /// Longitude, degrees east.
         lon_deg: f64,
     },
+    /// WPL: a named waypoint's latitude and longitude.
+    Wpl {
+        /// The waypoint identifier, 1..=[`MAX_IDENT_LEN`] bytes.
+        id: &'a [u8],
+        /// Latitude, degrees north.
+        lat_deg: f64,
+        /// Longitude, degrees east.
+        lon_deg: f64,
+    },
+    /// RTE: one sentence of a route (waypoint identifiers in order).
+    Rte(Rte<'a>),
 }
 
 /// XOR of every byte: the NMEA checksum of the bytes between the start delimiter and `*`.
@@ -515,6 +555,55 @@ fn parse_tll(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
     })
 }
 
+/// A waypoint or route identifier: at most [`MAX_IDENT_LEN`] bytes, empty only if
+/// `allow_empty`.
+fn ident(f: &[u8], allow_empty: bool) -> Result<&[u8], Rejection> {
+    if f.len() > MAX_IDENT_LEN || (f.is_empty() && !allow_empty) {
+        return Err(Rejection::UnparsableField);
+    }
+    Ok(f)
+}
+
+/// `$--WPL,lat,N|S,lon,E|W,id`.
+fn parse_wpl(mut f: Fields<'_>) -> Result<Sentence<'_>, Rejection> {
+    let (lat, ns, lon, ew) = (f.next()?, f.next()?, f.next()?, f.next()?);
+    let id = ident(f.next()?, false)?;
+    Ok(Sentence::Wpl {
+        id,
+        lat_deg: parse_coordinate(lat, ns, 2, b'N', b'S')?,
+        lon_deg: parse_coordinate(lon, ew, 3, b'E', b'W')?,
+    })
+}
+
+/// `$--RTE,total,number,c|w,route id,wpt id,...,wpt id` (the fields after the address).
+fn parse_rte(fields: &[u8]) -> Result<Sentence<'_>, Rejection> {
+    let mut it = fields.splitn(5, is_comma);
+    let mut next = || it.next().ok_or(Rejection::UnparsableField);
+    let (total, number, mode, route_id) = (next()?, next()?, next()?, next()?);
+    let waypoint_list = next()?;
+    let total = parse_uint(total)?;
+    let number = parse_uint(number)?;
+    if !(1..=99).contains(&total) || !(1..=total).contains(&number) {
+        return Err(Rejection::UnparsableField);
+    }
+    let working = match mode {
+        b"c" | b"C" => false,
+        b"w" | b"W" => true,
+        _ => return Err(Rejection::UnparsableField),
+    };
+    let route_id = ident(route_id, true)?;
+    for w in waypoint_list.split(is_comma) {
+        ident(w, false)?;
+    }
+    Ok(Sentence::Rte(Rte {
+        total: total as u8,
+        number: number as u8,
+        working,
+        route_id,
+        waypoint_list,
+    }))
+}
+
 /// Parses one framed line (optional tag block, then `$...` or `!...`, no terminator).
 ///
 /// Checks, in order: printable ASCII only ([`Rejection::BadCharacter`]); the tag block
@@ -554,6 +643,8 @@ pub fn parse_line(line: &[u8], require_checksum: bool) -> Result<Sentence<'_>, R
         (b'$', b"RMC") => parse_rmc(f),
         (b'$', b"TTM") => parse_ttm(f),
         (b'$', b"TLL") => parse_tll(f),
+        (b'$', b"WPL") => parse_wpl(f),
+        (b'$', b"RTE") => parse_rte(fields),
         (b'!', b"VDM") => parse_vdm(f, false),
         (b'!', b"VDO") => parse_vdm(f, true),
         _ => Err(Rejection::UnknownSentence),

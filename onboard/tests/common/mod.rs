@@ -377,7 +377,7 @@ pub fn constant_policy(a0: f32, a1: f32) -> Policy {
 }
 
 /// First radar input of the observation.
-pub const RADAR0: usize = 6 + 6 * MAX_TRACKS;
+pub const RADAR0: usize = 9 + portpilot_protocol::observation::TRACK_FEATURES * MAX_TRACKS;
 
 /// A finite policy that passes the golden self-test but whose yaw mean overflows to
 /// infinity when the summed radar proximity exceeds ~25 (radar clutter all around, as

@@ -268,6 +268,7 @@ impl Map {
             routes,
             lanes,
             grid,
+            chart: std::sync::OnceLock::new(),
         })
     }
 }

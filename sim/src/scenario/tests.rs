@@ -68,7 +68,7 @@ fn base_scenario_reads_back_as_written() {
     assert_eq!(s.disturbance, DisturbanceConfig::moderate_waves());
 
     assert_eq!(s.usvs.len(), 1);
-    let u = s.usvs[0];
+    let u = &s.usvs[0];
     assert_eq!(u.start, (0.0, -250.0));
     assert_eq!(u.goal, (150.0, 200.0));
     // Compass north is world +y.
@@ -102,7 +102,7 @@ fn defaults_when_optional_keys_are_absent() {
     assert_eq!(s.max_ticks, DEFAULT_MAX_TICKS);
     assert_eq!(s.disturbance, DisturbanceConfig::calm());
     // Without a heading the USV points at its goal.
-    let u = s.usvs[0];
+    let u = &s.usvs[0];
     let to_goal = (u.goal.1 - u.start.1).atan2(u.goal.0 - u.start.0);
     assert!((u.heading - to_goal).abs() < 1e-12);
 }
@@ -573,7 +573,7 @@ fn multi_vessel_suite_holds_real_simultaneous_conflicts_from_different_sectors()
     for (name, _) in MULTI_VESSEL_SUITE {
         let s = builtin(name).unwrap().unwrap();
         assert_eq!(s.usvs.len(), 1, "{name}");
-        let u = s.usvs[0];
+        let u = &s.usvs[0];
         // The USV's straight run at its 2 m/s cruise.
         let course = (u.goal.1 - u.start.1).atan2(u.goal.0 - u.start.0);
         let (ux, uy) = (2.0 * course.cos(), 2.0 * course.sin());

@@ -23,8 +23,8 @@
 //! without the LSTM; the heads are its actor mean and critic, stacked as one output
 //! layer of the [`Mlp`]. Initialisation as the proposed network's (orthogonal, gain
 //! `sqrt 2` on the trunk, 0.01 on the mean rows, 1 on the value row, zero biases,
-//! `log_std = init_log_std`). Parameters: trunk 13 696 + 16 512 + 16 512, heads
-//! 258 + 129, log-std 2: 47 109, the proposed network's feed-forward part exactly.
+//! `log_std = init_log_std`). Parameters: trunk 14 080 + 16 512 + 16 512, heads
+//! 258 + 129, log-std 2: 47 493, the proposed network's feed-forward part exactly.
 //!
 //! # Threads
 //!
@@ -742,9 +742,9 @@ mod tests {
         let c = cfg.param_counts();
         assert_eq!(
             (c.trunk, c.actor_mean, c.critic, c.log_std),
-            (46_720, 258, 129, 2)
+            (47_104, 258, 129, 2)
         );
-        assert_eq!(c.total, 47_109);
+        assert_eq!(c.total, 47_493);
         let net = PpoMlp::new(&cfg).unwrap();
         assert_eq!(net.net().n_params() + net.log_std().len(), c.total);
         assert_eq!(cfg.sizes(), vec![OBS_DIM, 128, 128, 128, ACTION_DIM + 1]);

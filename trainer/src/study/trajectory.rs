@@ -11,7 +11,7 @@ const OBSTACLE: Color = Color::hex(0x7f7f7f);
 const TICK_S: f64 = portpilot_protocol::TICK_PERIOD_S as f64;
 use anyhow::{Context, Result};
 use portpilot_onboard::colreg::Encounter;
-use portpilot_protocol::{ACTION_DIM, MAX_TRACKS, OBS_DIM, SensorFrame, Track};
+use portpilot_protocol::{ACTION_DIM, MAX_TRACKS, OBS_DIM, RouteFollower, SensorFrame, Track};
 use portpilot_sim::map::{Map, Shape};
 use portpilot_sim::perception::Perception;
 use portpilot_sim::stage::Stage;
@@ -118,6 +118,7 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
     let mut frames = vec![SensorFrame::default(); n];
     let mut perception = vec![Perception::new(); n];
     let mut tracks = vec![[Track::default(); MAX_TRACKS]; n];
+    let mut routes = vec![RouteFollower::default(); n];
     let mut actions = vec![0.0f32; n * ACTION_DIM];
     let mut demands = vec![
         Demand {
@@ -133,11 +134,13 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
             if w.usvs[i].active {
                 perception[i].perceive(&mut w, i, &mut frames[i], &mut one);
                 tracks[i] = perception[i].tracks;
+                routes[i] = perception[i].route;
                 dst.copy_from_slice(&one);
             } else {
                 dst.fill(0.0);
                 perception[i].clear();
                 tracks[i] = [Track::default(); MAX_TRACKS];
+                routes[i] = RouteFollower::default();
                 frames[i] = SensorFrame::default();
             }
         }
@@ -146,6 +149,7 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
                 obs: &obs,
                 frames: &frames,
                 tracks: &tracks,
+                routes: &routes,
             },
             &mut actions,
         );

@@ -721,7 +721,7 @@ pub fn write(
         let _ = writeln!(
             md,
             "### Trajectories (proposed method, seed {})\n\nOwn USVs solid, target ships' planned \
-             paths dashed, the no-traffic path dotted; episodes from the evaluation stream.\n",
+             paths dashed, the USVs' planned routes dotted; episodes from the evaluation stream.\n",
             t.seed
         );
         let art = Artefact::load(&t.artefact)?;

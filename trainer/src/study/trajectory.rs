@@ -46,6 +46,8 @@ pub struct UsvTrack {
     pub start: (f64, f64),
     /// Goal.
     pub goal: (f64, f64),
+    /// Its planned route: start, waypoints, goal.
+    pub route: Vec<(f64, f64)>,
     /// How the episode ended.
     pub outcome: Outcome,
 }
@@ -87,6 +89,15 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
             track: vec![(u.state.x, u.state.y)],
             start: u.start,
             goal: u.goal,
+            route: std::iter::once(u.start)
+                .chain(
+                    u.route
+                        .waypoints()
+                        .iter()
+                        .map(|p| (f64::from(p.x), f64::from(p.y))),
+                )
+                .chain(std::iter::once(u.goal))
+                .collect(),
             outcome: u.outcome,
         })
         .collect();
@@ -211,7 +222,7 @@ fn outcome_name(o: Outcome) -> &'static str {
 
 /// The picture of a trajectory: land, obstacles and buoys, each target's planned path
 /// (dashed), every USV's trajectory (solid) with its start and goal, and each USV's
-/// no-traffic path (the straight route a goal-seeker takes in empty water; dotted).
+/// planned route (the voyage plan it steers along in empty water; dotted).
 pub fn plot(t: &Trajectory, title: &str) -> MapPlot {
     let map = &t.map;
     let pts = |p: &[[f64; 2]]| p.iter().map(|&[x, y]| (x, y)).collect::<Vec<_>>();
@@ -271,9 +282,9 @@ pub fn plot(t: &Trajectory, title: &str) -> MapPlot {
     }
     for (i, u) in t.usvs.iter().enumerate() {
         plot = plot.path(
-            if i == 0 { "no-traffic path" } else { "" },
+            if i == 0 { "planned route" } else { "" },
             PathKind::Baseline,
-            vec![u.start, u.goal],
+            u.route.clone(),
         );
     }
     for (i, u) in t.usvs.iter().enumerate() {

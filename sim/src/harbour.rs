@@ -189,16 +189,15 @@ pub fn toml(seed: u64) -> String {
     for (name, b) in &land {
         b.write(&mut out, name);
     }
-    // Entrance buoys, just seaward of the breakwater ends.
-    let (bx0, bx1) = if overlapping {
-        (gap_x + 0.0, gap_x + 0.0)
+    // Entrance buoys, just seaward of the breakwater: one off each end of a gap, one
+    // below the middle of an overlapping entrance.
+    let buoys_x = if overlapping {
+        [gap_x, gap_x]
     } else {
-        (gap_x - gap_w / 2.0 + 6.0, gap_x + gap_w / 2.0 - 6.0)
+        [gap_x - gap_w / 2.0 + 6.0, gap_x + gap_w / 2.0 - 6.0]
     };
-    for (k, x) in [bx0, bx1].into_iter().enumerate() {
-        if overlapping && k == 1 {
-            break;
-        }
+    let n_buoys = if overlapping { 1 } else { 2 };
+    for (k, x) in buoys_x.into_iter().take(n_buoys).enumerate() {
         let _ = write!(
             out,
             "\n[[obstacles]]\nname = \"entrance buoy {}\"\nkind = \"buoy\"\ncircle = {{ x = {x:.1}, y = -25.0, radius = 0.8 }}\n",

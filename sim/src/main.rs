@@ -29,7 +29,7 @@ struct Cli {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Controller {
-    /// Steers straight for the goal at cruise speed (no avoidance).
+    /// Steers along its route (for the active leg's end) at cruise speed (no avoidance).
     Goal,
     /// Uniform random normalised actions.
     Random,

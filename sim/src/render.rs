@@ -12,14 +12,15 @@ use std::sync::Arc;
 /// The controller that drives the USVs in a rendered episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Control {
-    /// Steers straight for the goal at cruise speed, without avoiding anything: the
-    /// no-traffic baseline path, and a demonstration that scripted targets conflict.
+    /// Steers along its route, for the active leg's end, at cruise speed, avoiding
+    /// nothing: the no-traffic baseline path, and a demonstration that scripted targets
+    /// conflict.
     Goal,
     /// Uniform random demands.
     Random,
 }
 
-/// The demand of the goal-seeking controller for a USV.
+/// The demand of the route-following, non-avoiding controller for a USV.
 pub fn goal_seeking(u: &crate::world::Usv, cruise: f64) -> Demand {
     let s = &u.state;
     let aim = u.route.active_point();

@@ -17,7 +17,8 @@
 //! | 0..3             | own surge `u`, sway `v`, yaw rate `r`     | `u/U`, `v/U`, `r/R`, clipped to ±2 |
 //! | 3..6             | active point: `cos b`, `sin b`, distance  | `b` = body bearing (CCW from bow); `tanh(d / 100 m)` |
 //! | 6..9             | next point: `cos b`, `sin b`; final leg   | the point after the active one (the goal on the last leg); 1 on the last leg, else 0 |
-//! | 9..9+7K          | per track: body `px`, `py`, `vx`, `vy`, proximity, confidence, staleness | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1 / (1 + sigma_p / 5 m)`, `min(age / 10 s, 1)`; all 0 when invalid |
+//! | 9                | cross-track distance from the active leg  | `tanh(e / 25 m)`, positive to port of the leg |
+//! | 10..10+7K        | per track: body `px`, `py`, `vx`, `vy`, proximity, confidence, staleness | `p / 200 m`, `v / 5 m/s` (both ±2), `1 - d/200 m` (≥0), `1 / (1 + sigma_p / 5 m)`, `min(age / 10 s, 1)`; all 0 when invalid |
 //! | then S           | radar proximity per sector                | `1 - d / 200 m`          |
 //! | then B           | boundary proximity per ray                | `1 - d / 100 m`          |
 //!
@@ -41,13 +42,20 @@ use crate::route::RouteFollower;
 use serde::{Deserialize, Serialize};
 
 /// Version of the normalisation below; bump on any change so old policies are refused.
-pub const NORM_VERSION: u32 = 3;
+pub const NORM_VERSION: u32 = 4;
+
+/// Route features: active point (3), next point (2), final-leg flag, cross-track.
+pub const ROUTE_FEATURES: usize = 7;
+
+/// Index of the first track feature.
+pub const TRACKS_OFFSET: usize = 3 + ROUTE_FEATURES;
 
 /// Features per track slot.
 pub const TRACK_FEATURES: usize = 7;
 
 /// Observation dimension.
-pub const OBS_DIM: usize = 3 + 6 + TRACK_FEATURES * MAX_TRACKS + RADAR_SECTORS + BOUNDARY_DIRS;
+pub const OBS_DIM: usize =
+    TRACKS_OFFSET + TRACK_FEATURES * MAX_TRACKS + RADAR_SECTORS + BOUNDARY_DIRS;
 
 /// Speed normalisation `U`, m/s.
 pub const SPEED_NORM: f32 = 2.5;
@@ -55,6 +63,9 @@ pub const SPEED_NORM: f32 = 2.5;
 pub const YAW_RATE_NORM: f32 = 0.35;
 /// Goal distance scale, m.
 pub const GOAL_DIST_SCALE: f32 = 100.0;
+/// Cross-track distance scale, m: a vessel 25 m off its leg (the planner's preferred
+/// clearance from land) reads `tanh(1)`, 0.76.
+pub const CROSS_TRACK_SCALE: f32 = 25.0;
 /// Relative velocity normalisation, m/s.
 pub const REL_SPEED_NORM: f32 = 5.0;
 /// Clip of the motion features.
@@ -144,6 +155,7 @@ pub fn observe(
     c.put(cn);
     c.put(sn);
     c.put(if route.on_final_leg() { 1.0 } else { 0.0 });
+    c.put((route.cross_track(own.x, own.y) / CROSS_TRACK_SCALE).tanh());
 
     for t in tracks {
         if t.valid {
@@ -266,17 +278,17 @@ mod tests {
         let mut o = [f32::NAN; OBS_DIM];
         observe(&f, &direct(&f), &tracks, &mut o);
         let mut want = [0.0f32; OBS_DIM];
-        want[..9].copy_from_slice(&[0.5, 0.2, -0.5, 1.0, 0.0, 1.0f32.tanh(), 1.0, 0.0, 1.0]);
+        want[..10].copy_from_slice(&[0.5, 0.2, -0.5, 1.0, 0.0, 1.0f32.tanh(), 1.0, 0.0, 1.0, 0.0]);
         // Track 0 in body frame: starboard beam is body -y; velocity west = body +y.
-        want[9..16].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 0.5, 1.0]);
-        let radar0 = 9 + TRACK_FEATURES * MAX_TRACKS;
+        want[10..17].copy_from_slice(&[0.0, -0.5, 0.0, 0.4, 0.5, 0.5, 1.0]);
+        let radar0 = 10 + TRACK_FEATURES * MAX_TRACKS;
         want[radar0 + 9] = 0.5;
         let bnd0 = radar0 + RADAR_SECTORS;
         want[bnd0 + 6] = 0.75;
         for (i, (g, w)) in o.iter().zip(want.iter()).enumerate() {
             assert!((g - w).abs() < 1e-5, "index {i}: got {g}, want {w}");
         }
-        assert_eq!(OBS_DIM, 109);
+        assert_eq!(OBS_DIM, 110);
     }
 
     #[test]
@@ -314,10 +326,10 @@ mod tests {
         let f = SensorFrame::default();
         let mut o = [1.0; OBS_DIM];
         observe(&f, &direct(&f), &[Track::default(); MAX_TRACKS], &mut o);
-        assert!(o[9..].iter().all(|&v| v == 0.0));
+        assert!(o[10..].iter().all(|&v| v == 0.0));
         assert_eq!(
-            &o[3..9],
-            &[1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            &o[3..10],
+            &[1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0],
             "goal on top of own ship reads straight ahead, on the final leg"
         );
     }
@@ -355,7 +367,7 @@ mod tests {
         assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
         assert!(a.iter().all(|v| v.is_finite() && v.abs() <= MOTION_CLIP));
         // A less certain, older track reads lower confidence and higher staleness.
-        let (t0, t1) = (9, 9 + TRACK_FEATURES);
+        let (t0, t1) = (TRACKS_OFFSET, TRACKS_OFFSET + TRACK_FEATURES);
         assert!(a[t1 + 5] < a[t0 + 5] && a[t1 + 6] > a[t0 + 6]);
     }
 
@@ -385,6 +397,21 @@ mod tests {
         observe(&f, &direct(&f), &t, &mut d);
         // The next point is the goal: its bearing is the direct route's.
         assert!((o[6] - d[3]).abs() < 1e-5 && (o[7] - d[4]).abs() < 1e-5);
-        assert_eq!(&o[9..], &d[9..]);
+        assert_eq!(&o[TRACKS_OFFSET..], &d[TRACKS_OFFSET..]);
+    }
+
+    #[test]
+    fn cross_track_reads_the_side_and_size_of_the_offset() {
+        let (mut f, t) = sample();
+        // A leg due east along y = 0; the vessel heads east, `y` m to port of it.
+        let route = RouteFollower::start(0.0, 0.0, &[], Waypoint { x: 500.0, y: 0.0 });
+        f.own.psi = 0.0;
+        f.own.x = 100.0;
+        let mut o = [0.0; OBS_DIM];
+        for (y, want) in [(0.0, 0.0), (25.0, 1.0f32.tanh()), (-50.0, -(2.0f32.tanh()))] {
+            f.own.y = y;
+            observe(&f, &route, &t, &mut o);
+            assert!((o[9] - want).abs() < 1e-5, "{y} m: {}", o[9]);
+        }
     }
 }

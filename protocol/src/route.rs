@@ -30,6 +30,12 @@ pub const MAX_ROUTE_POINTS: usize = MAX_WAYPOINTS + 1;
 /// the next leg at cruise speed does not circle back for the exact point.
 pub const ARRIVAL_RADIUS_M: f32 = 10.0;
 
+/// Default look-ahead of line-of-sight guidance along a leg ([`RouteFollower::look_ahead`]),
+/// m: 20 s at the 2 m/s cruise, about seven turning radii of a 2 m USV, so a vessel 20 m
+/// off its leg converges at 27 deg, well inside its turn rate, and one on the leg holds
+/// the leg's course.
+pub const LOOK_AHEAD_M: f32 = 40.0;
+
 /// The active leg of a route and the route itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RouteFollower {
@@ -197,6 +203,33 @@ impl RouteFollower {
         (lx * (y - a.y) - ly * (x - a.x)) / l
     }
 
+    /// The line-of-sight point of the active leg for the vessel at `(x, y)`: the point
+    /// `look_ahead_m` beyond the vessel's projection on the leg, or the active point
+    /// once that lies beyond it (the active point itself on a leg of no length).
+    ///
+    /// Steering for it is line-of-sight guidance: on the leg the course is the leg's,
+    /// and a vessel set off the leg by `e` metres converges back at
+    /// `atan(e / look_ahead_m)` to it, where steering for the active point would bring
+    /// it back only as the point nears.
+    pub fn look_ahead(&self, x: f32, y: f32, look_ahead_m: f32) -> Waypoint {
+        let (a, b) = (self.leg_start, self.active_point());
+        let (lx, ly) = (b.x - a.x, b.y - a.y);
+        let l = lx.hypot(ly);
+        if l.is_nan() || l <= 0.0 {
+            return b;
+        }
+        let (ux, uy) = (lx / l, ly / l);
+        let s = (x - a.x) * ux + (y - a.y) * uy + look_ahead_m.max(0.0);
+        if s.is_nan() || s >= l {
+            return b;
+        }
+        let s = s.max(0.0);
+        Waypoint {
+            x: a.x + ux * s,
+            y: a.y + uy * s,
+        }
+    }
+
     /// The mission that orders this route, under the given header fields.
     pub fn mission(&self, vessel_id: u32, issue: u64, number: u32) -> Mission {
         let g = self.goal();
@@ -259,6 +292,21 @@ mod tests {
         // Heading east along the first leg: north is to port.
         assert!((r.cross_track(50.0, 7.0) - 7.0).abs() < 1e-4);
         assert!((r.cross_track(50.0, -3.0) + 3.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn look_ahead_point_lies_on_the_leg_and_stops_at_its_end() {
+        let r = RouteFollower::start(0.0, 0.0, &[wp(100.0, 0.0)], wp(100.0, 100.0));
+        // 30 m to starboard of the leg at x = 20: the point is 40 m further on, on it.
+        assert_eq!(r.look_ahead(20.0, -30.0, 40.0), wp(60.0, 0.0));
+        // Behind the leg's start: measured from the projection, which may be negative.
+        assert_eq!(r.look_ahead(-30.0, 5.0, 40.0), wp(10.0, 0.0));
+        assert_eq!(r.look_ahead(-90.0, 5.0, 40.0), wp(0.0, 0.0));
+        // Within the look-ahead of the leg's end: the end itself.
+        assert_eq!(r.look_ahead(70.0, 10.0, 40.0), wp(100.0, 0.0));
+        // A leg of no length: its end.
+        let z = RouteFollower::direct(5.0, 5.0, 5.0, 5.0);
+        assert_eq!(z.look_ahead(0.0, 0.0, 40.0), wp(5.0, 5.0));
     }
 
     #[test]

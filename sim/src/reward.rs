@@ -1,10 +1,21 @@
 //! The paper's composite reward, every weight in config, and the ablation variants.
 //!
-//! `r_t = r_yaw + r_dist + r_reg + r_prox`, plus terminal rewards:
+//! `r_t = r_yaw + r_dist + r_xte + r_reg + r_prox`, plus terminal rewards:
 //!
-//! * `r_yaw = lambda_yaw * cos(psi - psi_d)`: heading alignment with the bearing to the goal.
-//! * `r_dist = lambda_dist * (Dist_{t-1} - Dist_t)`, `Dist` normalised by the episode's
-//!   initial goal distance, so a whole transit earns `lambda_dist` in total.
+//! * `r_yaw = lambda_yaw * cos(psi - psi_d)`: heading alignment with the course to the
+//!   route's line-of-sight point, [`RewardConfig::look_ahead_m`] along the active leg
+//!   beyond the vessel's projection on it (the paper's bearing to the goal, on a route:
+//!   on the leg it is the leg's course, off it the course back to it).
+//! * `r_dist = lambda_dist * (Dist_{t-1} - Dist_t)`, `Dist` the distance still to sail
+//!   along the route, normalised by its initial value, so a whole transit earns
+//!   `lambda_dist` in total.
+//! * `r_xte = -lambda_xte * clamp((|e| - xte_free_m) / (xte_full_m - xte_free_m), 0, 1)`,
+//!   `e` the cross-track distance from the active leg: free within `xte_free_m` of the
+//!   leg, where keeping clear of others sails, rising to its full weight at `xte_full_m`.
+//!   The route keeps its clearance from land and charted obstacles; a vessel that stays
+//!   far to one side of it after keeping clear has given that clearance away. Not in the
+//!   paper, whose vessels steer for the goal; part of the navigation terms with `r_yaw`
+//!   and `r_dist`.
 //! * `r_reg = sum_j f_type(j)` over vessels inside the own ship's domain, the type from
 //!   the COLREG classifier (`portpilot_onboard::colreg`), each term scaled by the
 //!   intrusion depth `iota = 1 - n` (`n` the normalised domain distance, < 1 inside):
@@ -77,6 +88,20 @@ pub struct RewardConfig {
     pub lambda_yaw: f64,
     /// `lambda_dist`, weight of the normalised distance progress. Default 1.0.
     pub lambda_dist: f64,
+    /// Look-ahead of the line-of-sight point `r_yaw` steers for, m. Default
+    /// `route::LOOK_AHEAD_M` (40 m), the teacher's.
+    pub look_ahead_m: f64,
+    /// `lambda_xte`, full weight of the cross-track penalty per tick. Default 0.002, the
+    /// heading term's: a vessel held at `xte_full_m` off its leg loses per tick what one
+    /// on course earns.
+    pub lambda_xte: f64,
+    /// Cross-track distance within which `r_xte` is zero, m. Default 20: room for the
+    /// starboard alteration of a head-on or a give-way crossing (with 10 m, stage 1's
+    /// vessel collisions were several times as many, `docs/routes.md`).
+    pub xte_free_m: f64,
+    /// Cross-track distance at which `r_xte` reaches `lambda_xte`, m. Default 50: twice
+    /// the planner's 25 m clearance preference.
+    pub xte_full_m: f64,
     /// `w_reg`, scale of the regulation-aware terms. Default 0.05.
     pub w_reg: f64,
     /// `lambda_prox`, weight of the proximity penalty. Default 0.05.
@@ -117,6 +142,10 @@ impl Default for RewardConfig {
             variant: RewardVariant::Composite,
             lambda_yaw: 0.002,
             lambda_dist: 1.0,
+            look_ahead_m: f64::from(portpilot_protocol::route::LOOK_AHEAD_M),
+            lambda_xte: 0.002,
+            xte_free_m: 20.0,
+            xte_full_m: 50.0,
             w_reg: 0.05,
             lambda_prox: 0.05,
             d_min: 10.0,
@@ -139,6 +168,8 @@ pub struct RewardTerms {
     pub yaw: f64,
     /// Distance progress term.
     pub dist: f64,
+    /// Cross-track penalty.
+    pub xte: f64,
     /// Regulation-aware interaction term.
     pub reg: f64,
     /// Proximity penalty.
@@ -151,9 +182,11 @@ impl RewardTerms {
     /// The tick's reward under a variant.
     pub fn total(&self, variant: RewardVariant) -> f64 {
         match variant {
-            RewardVariant::Composite => self.yaw + self.dist + self.reg + self.prox + self.terminal,
+            RewardVariant::Composite => {
+                self.yaw + self.dist + self.xte + self.reg + self.prox + self.terminal
+            }
             RewardVariant::ColregsOnly => self.reg + self.prox + self.terminal,
-            RewardVariant::DistanceOnly => self.yaw + self.dist + self.terminal,
+            RewardVariant::DistanceOnly => self.yaw + self.dist + self.xte + self.terminal,
         }
     }
 }
@@ -233,6 +266,12 @@ pub fn heading(cfg: &RewardConfig, psi: f64, psi_d: f64) -> f64 {
     cfg.lambda_yaw * (psi - psi_d).cos()
 }
 
+/// `r_xte` for the cross-track distance `e` from the active leg, m (either sign).
+pub fn cross_track(cfg: &RewardConfig, e: f64) -> f64 {
+    let span = (cfg.xte_full_m - cfg.xte_free_m).max(1e-9);
+    -cfg.lambda_xte * ((e.abs() - cfg.xte_free_m) / span).clamp(0.0, 1.0)
+}
+
 /// `r_dist` for normalised distances before and after the tick.
 pub fn progress(cfg: &RewardConfig, dist_before: f64, dist_after: f64) -> f64 {
     cfg.lambda_dist * (dist_before - dist_after)
@@ -249,19 +288,25 @@ mod tests {
         assert!((heading(&c, core::f64::consts::PI, 0.0) + 0.002).abs() < 1e-12);
         assert!((heading(&c, 1.0, 0.0) - 0.002 * 1.0f64.cos()).abs() < 1e-12);
         assert!((progress(&c, 0.50, 0.49) - 0.01).abs() < 1e-12);
+        assert_eq!(cross_track(&c, 0.0), 0.0);
+        assert_eq!(cross_track(&c, -20.0), 0.0);
+        assert!((cross_track(&c, 35.0) + 0.001).abs() < 1e-12);
+        assert!((cross_track(&c, -35.0) + 0.001).abs() < 1e-12);
+        assert!((cross_track(&c, 400.0) + 0.002).abs() < 1e-12);
         assert_eq!(proximity(&c, 12.0), 0.0);
         assert!((proximity(&c, 5.0) + 0.025).abs() < 1e-12);
         assert!((proximity(&c, 0.0) + 0.05).abs() < 1e-12);
         let t = RewardTerms {
             yaw: 0.1,
             dist: 0.2,
+            xte: -0.05,
             reg: -0.3,
             prox: -0.4,
             terminal: 1.0,
         };
-        assert!((t.total(RewardVariant::Composite) - 0.6).abs() < 1e-12);
+        assert!((t.total(RewardVariant::Composite) - 0.55).abs() < 1e-12);
         assert!((t.total(RewardVariant::ColregsOnly) - 0.3).abs() < 1e-12);
-        assert!((t.total(RewardVariant::DistanceOnly) - 1.3).abs() < 1e-12);
+        assert!((t.total(RewardVariant::DistanceOnly) - 1.25).abs() < 1e-12);
     }
 
     #[test]

@@ -168,6 +168,8 @@ impl RewardConfig {
     /// Checks every weight (see the field docs for their meaning): the dense-term
     /// weights and risk weights in `[0, MAX_REWARD_WEIGHT]` (a negative one would reward
     /// what the term penalises), the proximity threshold `d_min` in `(0, 1000]` m, the
+    /// look-ahead and `xte_free_m` in `[0, 1000]` m and `xte_full_m` above `xte_free_m`
+    /// (at most 2000 m), the
     /// success reward in `[0, MAX_REWARD_WEIGHT]` and the collision and timeout rewards
     /// in `[-MAX_REWARD_WEIGHT, 0]`.
     ///
@@ -178,6 +180,18 @@ impl RewardConfig {
         let w = Interval::closed(0.0, MAX_REWARD_WEIGHT);
         real("lambda_yaw", self.lambda_yaw, w)?;
         real("lambda_dist", self.lambda_dist, w)?;
+        real(
+            "look_ahead_m",
+            self.look_ahead_m,
+            Interval::closed(0.0, 1000.0),
+        )?;
+        real("lambda_xte", self.lambda_xte, w)?;
+        real("xte_free_m", self.xte_free_m, Interval::closed(0.0, 1000.0))?;
+        real(
+            "xte_full_m",
+            self.xte_full_m,
+            Interval::above(self.xte_free_m, 2000.0),
+        )?;
         real("w_reg", self.w_reg, w)?;
         real("lambda_prox", self.lambda_prox, w)?;
         real("d_min", self.d_min, Interval::above(0.0, 1000.0))?;

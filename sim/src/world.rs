@@ -901,12 +901,14 @@ impl World {
             let (fx, fy) = (x as f32, y as f32);
             route.update(fx, fy);
             let dist_norm = f64::from(route.remaining(fx, fy)) / u.dist0;
-            let xte = f64::from(route.cross_track(fx, fy).abs());
-            let aim = route.active_point();
+            let xte_signed = f64::from(route.cross_track(fx, fy));
+            let xte = xte_signed.abs();
+            let aim = route.look_ahead(fx, fy, cfg.look_ahead_m as f32);
             let psi_d = (f64::from(aim.y) - y).atan2(f64::from(aim.x) - x);
             let terms = RewardTerms {
                 yaw: reward::heading(&cfg, u.state.psi, psi_d),
                 dist: reward::progress(&cfg, u.dist_norm, dist_norm),
+                xte: reward::cross_track(&cfg, xte_signed),
                 reg: self.regulation_term(i) + self.early_regulation_term(i),
                 prox: reward::proximity(&cfg, nearest),
                 terminal: match outcome {

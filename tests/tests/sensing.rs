@@ -11,7 +11,7 @@
 
 use portpilot_onboard::autopilot::{Autopilot, AutopilotConfig};
 use portpilot_protocol::frame::body_to_world;
-use portpilot_protocol::observation::TRACK_FEATURES;
+use portpilot_protocol::observation::{TRACK_FEATURES, TRACKS_OFFSET};
 use portpilot_protocol::{ActionSpec, MAX_TRACKS, OBS_DIM, SensorFrame, WireMessage};
 use portpilot_sim::batch::Batch;
 use portpilot_sim::map;
@@ -66,7 +66,7 @@ fn blind_sensors_leave_no_tracks_however_close_the_vessels_come() {
             assert!(b.tracks[a].iter().all(|t| !t.valid), "{:?}", b.tracks[a]);
             let o = &b.obs[a * OBS_DIM..(a + 1) * OBS_DIM];
             assert!(
-                o[9..9 + TRACK_FEATURES * MAX_TRACKS]
+                o[TRACKS_OFFSET..TRACKS_OFFSET + TRACK_FEATURES * MAX_TRACKS]
                     .iter()
                     .all(|&v| v == 0.0),
                 "track features of a blind USV are not zero"

@@ -69,6 +69,7 @@ use portpilot_onboard::colreg::{self, Encounter, EncounterParams, VesselKinemati
 use portpilot_onboard::domain::ShipDomain;
 use portpilot_protocol::frame::{body_to_world, world_to_body, wrap_pi};
 use portpilot_protocol::messages::RADAR_SECTOR_WIDTH;
+use portpilot_protocol::route::LOOK_AHEAD_M;
 use portpilot_protocol::{
     ACTION_DIM, ActionSpec, BOUNDARY_DIRS, MAX_TRACKS, RADAR_MAX_RANGE_M, RADAR_SECTORS,
     RouteFollower, SensorFrame, TICK_PERIOD_S, Track,
@@ -195,6 +196,12 @@ pub struct VoParams {
     /// Weight of changing the previous choice (course per pi rad, speed per cruise).
     /// Default 0.3: a new course must be clearly better to be taken (no chattering).
     pub w_hysteresis: f32,
+    /// Look-ahead of the line-of-sight guidance along the active leg, m: the course
+    /// preferred is the bearing of the route's point this far beyond the vessel's
+    /// projection on the leg (`RouteFollower::look_ahead`), so the vessel comes back to
+    /// its leg after keeping clear. 0 steers for the leg's end. Default
+    /// `route::LOOK_AHEAD_M` (40 m).
+    pub look_ahead_m: f32,
 }
 
 impl Default for VoParams {
@@ -233,6 +240,7 @@ impl Default for VoParams {
             w_course: 1.0,
             w_speed: 0.6,
             w_hysteresis: 0.3,
+            look_ahead_m: LOOK_AHEAD_M,
         }
     }
 }
@@ -754,8 +762,8 @@ fn decide(
 ) -> Decision {
     let own = own_motion(frame);
     let psi = frame.own.psi;
-    // The "goal" is the active leg's end: the route, not the straight line.
-    let aim = route.active_point();
+    // The "goal" is the route's line-of-sight point: back to the leg, then along it.
+    let aim = route.look_ahead(frame.own.x, frame.own.y, p.look_ahead_m);
     let (gx, gy) = (aim.x - frame.own.x, aim.y - frame.own.y);
     let goal_course = gy.atan2(gx);
     let mut targets = prepare_targets(p, frame, tracks, mem, own);
@@ -849,7 +857,7 @@ impl Pilot for GoalSeeker {
             .zip(input.routes)
             .zip(actions.chunks_exact_mut(ACTION_DIM))
         {
-            let aim = route.active_point();
+            let aim = route.look_ahead(frame.own.x, frame.own.y, LOOK_AHEAD_M);
             let (gx, gy) = (aim.x - frame.own.x, aim.y - frame.own.y);
             let cruise = self.params.cruise_mps.min(self.spec.surge_max);
             let (yaw, surge) = steer(

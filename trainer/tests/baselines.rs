@@ -386,13 +386,13 @@ fn configs_read_from_toml_with_defaults_and_refuse_unknown_keys() {
 #[test]
 fn default_capacities_are_the_documented_parameter_counts() {
     let s = SacConfig::default().param_counts();
-    assert_eq!((s.actor, s.critic, s.total), (47_620, 47_489, 142_598));
+    assert_eq!((s.actor, s.critic, s.total), (47_748, 47_617, 142_982));
     let d = DdpgConfig::default().param_counts();
-    assert_eq!((d.actor, d.critic, d.total), (47_362, 47_489, 94_851));
+    assert_eq!((d.actor, d.critic, d.total), (47_490, 47_617, 95_107));
     let p = PpoMlpConfig::default().param_counts();
     assert_eq!(
         (p.trunk, p.actor_mean, p.critic, p.total),
-        (47_104, 258, 129, 47_493)
+        (47_232, 258, 129, 47_621)
     );
 }
 

@@ -13,25 +13,25 @@
 //!
 //! # Capacity
 //!
-//! The proposed network (encoder 109 -> 128, LSTM 128, two linear layers of 128, Gaussian
-//! head and value head, one shared trunk) has 179 077 parameters: encoder 14 080,
+//! The proposed network (encoder 110 -> 128, LSTM 128, two linear layers of 128, Gaussian
+//! head and value head, one shared trunk) has 179 205 parameters: encoder 14 208,
 //! LSTM 131 584, fc1 16 512, fc2 16 512, actor mean 258, log-std 2, critic 129.
 //! The baselines' defaults use three hidden layers of 128 (ReLU) per network:
 //!
 //! | network | shape | parameters |
 //! |---|---|---|
-//! | SAC actor | 109 -> 128 -> 128 -> 128 -> 4 (mean, log-std) | 47 620 |
-//! | SAC critic (x2, + 2 targets) | 111 -> 128 -> 128 -> 128 -> 1 | 47 489 each |
-//! | DDPG actor (+ target) | 109 -> 128 -> 128 -> 128 -> 2 | 47 362 |
-//! | DDPG critic (+ target) | 111 -> 128 -> 128 -> 128 -> 1 | 47 489 |
-//! | plain PPO trunk (tanh, shared) | 109 -> 128 -> 128 -> 128 | 47 104 |
+//! | SAC actor | 110 -> 128 -> 128 -> 128 -> 4 (mean, log-std) | 47 748 |
+//! | SAC critic (x2, + 2 targets) | 112 -> 128 -> 128 -> 128 -> 1 | 47 617 each |
+//! | DDPG actor (+ target) | 110 -> 128 -> 128 -> 128 -> 2 | 47 490 |
+//! | DDPG critic (+ target) | 112 -> 128 -> 128 -> 128 -> 1 | 47 617 |
+//! | plain PPO trunk (tanh, shared) | 110 -> 128 -> 128 -> 128 | 47 232 |
 //! | plain PPO heads | 128 -> 2 (mean) + 2 (log-std), 128 -> 1 (value) | 258 + 2 + 129 |
 //!
 //! So the policy path of each baseline (47 k) matches the proposed method's
-//! feed-forward part (encoder + fc1 + fc2 + heads, 47 493) and lacks the LSTM's 131 k;
-//! plain PPO is that feed-forward part exactly (47 493, actor and critic on one trunk as
-//! in the proposed network). Trainable totals are 142 598 (SAC), 94 851 (DDPG) and
-//! 47 493 (plain PPO). `sac::SacConfig::param_counts`, `ddpg::DdpgConfig::param_counts`
+//! feed-forward part (encoder + fc1 + fc2 + heads, 47 621) and lacks the LSTM's 131 k;
+//! plain PPO is that feed-forward part exactly (47 621, actor and critic on one trunk as
+//! in the proposed network). Trainable totals are 142 982 (SAC), 95 107 (DDPG) and
+//! 47 621 (plain PPO). `sac::SacConfig::param_counts`, `ddpg::DdpgConfig::param_counts`
 //! and `ppo_mlp::PpoMlpConfig::param_counts` compute them for any configuration.
 //!
 //! # Terminal states and timeouts

@@ -742,9 +742,9 @@ mod tests {
         let c = cfg.param_counts();
         assert_eq!(
             (c.trunk, c.actor_mean, c.critic, c.log_std),
-            (47_104, 258, 129, 2)
+            (47_232, 258, 129, 2)
         );
-        assert_eq!(c.total, 47_493);
+        assert_eq!(c.total, 47_621);
         let net = PpoMlp::new(&cfg).unwrap();
         assert_eq!(net.net().n_params() + net.log_std().len(), c.total);
         assert_eq!(cfg.sizes(), vec![OBS_DIM, 128, 128, 128, ACTION_DIM + 1]);

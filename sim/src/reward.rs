@@ -44,7 +44,15 @@
 //!     approach is not yet in extremis (Rule 17(a)(i): "keep her course and speed"); once
 //!     the predicted DCPA is below [`STAND_ON_RELEASE_DCPA_M`] with at most
 //!     [`STAND_ON_RELEASE_TCPA_S`] to go, the give-way vessel has plainly not acted and
-//!     the own ship is free to (Rule 17(a)(ii), (b)): no term.
+//!     the own ship is free to (Rule 17(a)(ii), (b)), and the clearance term below
+//!     takes over;
+//!   - overtaking, sailing alongside, and a released stand-on: `-w_clearance *
+//!     clamp(1 - DCPA / clearance_m, 0, 1)`, a charge on a predicted closest approach
+//!     short of `clearance_m` (Rule 13: "keep out of the way of the vessel being
+//!     overtaken"; lateral spacing alongside; Rule 17(b): "take such action as will
+//!     best aid to avoid collision"). A target converging slowly from the beam is the
+//!     case it is for: such a target is the partner in half of stage 2's vessel
+//!     collisions. Off by default (`w_clearance = 0`).
 //! * `r_prox = -lambda_prox * (1 - d / d_min)` for the nearest vessel at `d < d_min`.
 //! * `r_risk = -lambda_risk * clamp(1 - m_v, 0, 1) - lambda_risk_land * clamp(1 - m_l, 0,
 //!   1)`, `m_v`, `m_l` the onboard safety shield's vessel and land margins of the command
@@ -128,6 +136,14 @@ pub struct RewardConfig {
     pub w_cross_ahead: f64,
     /// `w_stand_on`, weight of the stand-on term (per tick, times `|rho|`). Default 0.005.
     pub w_stand_on: f64,
+    /// `w_clearance`, full weight per tick of the predicted-clearance term of overtaking,
+    /// alongside and released stand-on encounters. Default 0 (off): at 0.005, the
+    /// stand-on term's weight, one training run moved no collision rate beyond its
+    /// interval (`docs/colreg.md`).
+    pub w_clearance: f64,
+    /// Predicted closest approach below which the clearance term charges, m (centre to
+    /// centre). Default 20: two and a half times the ship domain's 8 m beam radius.
+    pub clearance_m: f64,
     /// Terminal reward for reaching the goal. Default +1.
     pub success: f64,
     /// Terminal reward for a collision or leaving navigable water. Default -1.
@@ -154,6 +170,8 @@ impl Default for RewardConfig {
             w_action: 0.01,
             w_cross_ahead: 0.005,
             w_stand_on: 0.005,
+            w_clearance: 0.0,
+            clearance_m: 20.0,
             success: 1.0,
             collision: -1.0,
             timeout: -0.6,
@@ -213,7 +231,9 @@ pub enum Role {
     GiveWayCrossing,
     /// Crossing stand-on, or being overtaken: keep course and speed.
     StandOn,
-    /// Any other (overtaking, parallel): no early term.
+    /// Overtaking, or sailing alongside: keep a clear distance.
+    KeepClear,
+    /// Any other: no early term.
     Other,
 }
 
@@ -243,13 +263,20 @@ pub fn early_regulation(
         Role::StandOn => {
             let released = dcpa_m < STAND_ON_RELEASE_DCPA_M && tcpa_s <= STAND_ON_RELEASE_TCPA_S;
             if released {
-                0.0
+                clearance(cfg, dcpa_m)
             } else {
                 -cfg.w_stand_on * rho.abs()
             }
         }
+        Role::KeepClear => clearance(cfg, dcpa_m),
         Role::Other => 0.0,
     }
+}
+
+/// The predicted-clearance charge for a closest approach of `dcpa_m` (see the module
+/// docs).
+fn clearance(cfg: &RewardConfig, dcpa_m: f64) -> f64 {
+    -cfg.w_clearance * (1.0 - dcpa_m / cfg.clearance_m.max(1e-9)).clamp(0.0, 1.0)
 }
 
 /// `r_prox` for the nearest vessel at centre distance `d`.
@@ -311,7 +338,10 @@ mod tests {
 
     #[test]
     fn early_terms_reward_starboard_give_way_and_standing_on_until_released() {
-        let c = RewardConfig::default();
+        let c = RewardConfig {
+            w_clearance: 0.005,
+            ..RewardConfig::default()
+        };
         let stbd = -0.35;
         // Head-on: a starboard alteration is rewarded, a port one penalised, equally.
         let h = early_regulation(&c, Role::HeadOn, stbd, false, 10.0, 40.0);
@@ -332,11 +362,39 @@ mod tests {
             0.0
         );
         assert!(early_regulation(&c, Role::StandOn, 0.2, false, 10.0, 60.0) < 0.0);
-        // ... and is free once the give-way vessel's inaction brings it close and soon.
+        // ... and is free once the give-way vessel's inaction brings it close and soon,
+        // when the predicted pass is charged for how close it is, whatever the turn.
+        let released = early_regulation(&c, Role::StandOn, stbd, false, 10.0, 20.0);
+        assert!((released + 0.0025).abs() < 1e-12);
         assert_eq!(
-            early_regulation(&c, Role::StandOn, stbd, false, 10.0, 20.0),
+            early_regulation(&c, Role::StandOn, 0.0, false, 10.0, 20.0),
+            released
+        );
+        assert_eq!(
+            early_regulation(&c, Role::StandOn, 0.0, false, 25.0, 20.0),
+            0.0
+        );
+        // Overtaking or alongside: the same charge, none from 20 m.
+        assert!(
+            (early_regulation(&c, Role::KeepClear, 0.0, false, 0.0, 9.0) + 0.005).abs() < 1e-12
+        );
+        assert!(
+            (early_regulation(&c, Role::KeepClear, stbd, true, 15.0, 9.0) + 0.00125).abs() < 1e-12
+        );
+        assert_eq!(
+            early_regulation(&c, Role::KeepClear, 0.0, false, 20.0, 9.0),
             0.0
         );
         assert_eq!(early_regulation(&c, Role::Other, stbd, true, 0.0, 1.0), 0.0);
+        // Off by default: a released stand-on vessel is free, and nothing else changes.
+        let d = RewardConfig::default();
+        assert_eq!(
+            early_regulation(&d, Role::StandOn, stbd, false, 10.0, 20.0),
+            0.0
+        );
+        assert_eq!(
+            early_regulation(&d, Role::KeepClear, 0.0, false, 0.0, 9.0),
+            0.0
+        );
     }
 }

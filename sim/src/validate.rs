@@ -200,6 +200,12 @@ impl RewardConfig {
         real("w_action", self.w_action, w)?;
         real("w_cross_ahead", self.w_cross_ahead, w)?;
         real("w_stand_on", self.w_stand_on, w)?;
+        real("w_clearance", self.w_clearance, w)?;
+        real(
+            "clearance_m",
+            self.clearance_m,
+            Interval::above(0.0, 1000.0),
+        )?;
         real("success", self.success, w)?;
         let penalty = Interval::closed(-MAX_REWARD_WEIGHT, 0.0);
         real("collision", self.collision, penalty)?;

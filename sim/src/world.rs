@@ -950,7 +950,11 @@ impl World {
     /// ground.
     fn early_regulation_term(&self, i: usize) -> f64 {
         let c = &self.cfg.reward;
-        if c.w_action == 0.0 && c.w_cross_ahead == 0.0 && c.w_stand_on == 0.0 {
+        if c.w_action == 0.0
+            && c.w_cross_ahead == 0.0
+            && c.w_stand_on == 0.0
+            && c.w_clearance == 0.0
+        {
             return 0.0;
         }
         let (Some(u), Some(me)) = (self.usvs.get(i), self.hull(i)) else {
@@ -965,7 +969,8 @@ impl World {
                 Encounter::HeadOn => Role::HeadOn,
                 Encounter::CrossingGiveWay => Role::GiveWayCrossing,
                 Encounter::CrossingStandOn | Encounter::OvertakenBy => Role::StandOn,
-                _ => continue,
+                Encounter::Overtaking | Encounter::Parallel => Role::KeepClear,
+                Encounter::None => continue,
             };
             let cpa = colreg::cpa_between(&own, &other);
             if cpa.tcpa_s <= 0.0 {

@@ -715,7 +715,9 @@ fn bad_baseline_settings_are_refused_with_field_and_range() {
 /// same metrics rows (timing aside) and the same actor, bit for bit.
 #[test]
 fn sac_and_ddpg_runs_stopped_and_torn_resume_to_the_uninterrupted_run() {
-    // Four segments of 1 500 agent steps; SAC moves from 1a to 1b on the way.
+    // Four segments of 1 500 agent steps; SAC moves from 1a to 1b on the way. Its one
+    // world sails 1 500 ticks a segment, so its first episode ends by stage 1a's
+    // 900-tick timeout at the latest, whatever the untrained actor does.
     let (total, every, batch, starts) = (6_000u64, 1_500u64, 64usize, 500u64);
     let sac = SacConfig {
         total_steps: total,
@@ -723,7 +725,7 @@ fn sac_and_ddpg_runs_stopped_and_torn_resume_to_the_uninterrupted_run() {
         stages: vec!["1a".into(), "1b".into()],
         advance_window: 1,
         advance_success: 0.0,
-        n_envs: 4,
+        n_envs: 1,
         buffer_size: 4_000,
         batch_size: batch,
         learning_starts: starts,

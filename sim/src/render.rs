@@ -4,7 +4,7 @@
 use crate::map::{Map, Shape};
 use crate::stage::Stage;
 use crate::vessel::Demand;
-use crate::world::{Outcome, World, WorldConfig};
+use crate::world::{Outcome, Usv, World, WorldConfig};
 use rand::{RngExt, SeedableRng};
 use std::fmt::Write as _;
 use std::sync::Arc;
@@ -103,21 +103,7 @@ pub fn run_episode(
         // The world's map: a generated-harbour stage drew its own at reset.
         map: Arc::clone(&w.map),
         stage: stage.name.clone(),
-        routes: w
-            .usvs
-            .iter()
-            .map(|u| {
-                std::iter::once(u.start)
-                    .chain(
-                        u.route
-                            .waypoints()
-                            .iter()
-                            .map(|p| (f64::from(p.x), f64::from(p.y))),
-                    )
-                    .chain(std::iter::once(u.goal))
-                    .collect()
-            })
-            .collect(),
+        routes: w.usvs.iter().map(Usv::route_polyline).collect(),
         usv_tracks: usv_tracks
             .into_iter()
             .zip(w.usvs.iter().map(|u| u.outcome))

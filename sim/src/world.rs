@@ -148,6 +148,20 @@ pub struct Usv {
 }
 
 impl Usv {
+    /// Its voyage as a polyline, m: the start, the route's waypoints, then the goal (for
+    /// pictures of the planned route).
+    pub fn route_polyline(&self) -> Vec<(f64, f64)> {
+        std::iter::once(self.start)
+            .chain(
+                self.route
+                    .waypoints()
+                    .iter()
+                    .map(|p| (f64::from(p.x), f64::from(p.y))),
+            )
+            .chain(std::iter::once(self.goal))
+            .collect()
+    }
+
     /// A USV under way at `state`, bound from `start` by `waypoints` to `goal`.
     pub fn new(
         state: VesselState,

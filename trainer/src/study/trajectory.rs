@@ -89,15 +89,7 @@ pub fn record(pilot: &mut dyn Pilot, stage: &Stage, seed: u64, index: u64) -> Re
             track: vec![(u.state.x, u.state.y)],
             start: u.start,
             goal: u.goal,
-            route: std::iter::once(u.start)
-                .chain(
-                    u.route
-                        .waypoints()
-                        .iter()
-                        .map(|p| (f64::from(p.x), f64::from(p.y))),
-                )
-                .chain(std::iter::once(u.goal))
-                .collect(),
+            route: u.route_polyline(),
             outcome: u.outcome,
         })
         .collect();

@@ -291,7 +291,7 @@ fn sensing_sees_targets_as_tracks_and_radar_returns() {
     }
     // Confirmed tracks lie on real vessels. The rest are a target's track coasting after
     // it left the world, or a false track from clutter: together a few percent of
-    // track-ticks (95-97 % match over these worlds).
+    // track-ticks (96 % match pooled over these worlds, 94-100 % in each).
     assert!(
         tracks_matched * 100 >= tracks_seen * 93,
         "{tracks_matched} of {tracks_seen} tracks match a vessel"
